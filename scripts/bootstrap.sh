@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Create (or reuse) the project's Python 3.11 virtual environment in .venv with the pinned
+# dependencies of requirements.txt, and install this package into it in editable mode.
+# Idempotent: when .venv already matches requirements.txt it returns in well under a second.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=.venv
+PY=${PYTHON:-}
+if [ -z "$PY" ]; then
+  for c in python3.11 python3; do
+    if command -v "$c" >/dev/null 2>&1 && "$c" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+      PY=$c; break
+    fi
+  done
+fi
+if [ -z "$PY" ]; then
+  echo "bootstrap: Python 3.11 not found (pybullet and the ROS 2 Jazzy wheels need it); set PYTHON=..." >&2
+  exit 1
+fi
+stamp="$VENV/.requirements.sha256"
+want=$(cat requirements.txt setup.py | sha256sum | cut -d' ' -f1)
+if [ -x "$VENV/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+  exit 0
+fi
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "bootstrap: creating $VENV with $($PY --version)"
+  "$PY" -m venv "$VENV"
+fi
+echo "bootstrap: installing pinned requirements (about a minute on a fresh machine)"
+pipq() {
+  # pip, quiet, without this machine's harmless 'Location ... is ignored' index warnings
+  "$VENV/bin/python" -m pip --disable-pip-version-check "$@" 2>&1 | grep -v 'is ignored' || true
+  return "${PIPESTATUS[0]}"
+}
+pipq install --quiet --upgrade pip
+pipq install --quiet -r requirements.txt
+pipq install --quiet --no-deps --no-build-isolation -e .
+"$VENV/bin/python" - <<'PY'
+import importlib
+for m in ('rclpy', 'pinocchio', 'pybullet', 'dynamixel_sdk', 'serial', 'rosbags', 'matplotlib',
+          'sensor_msgs.msg', 'nav_msgs.msg', 'trajectory_msgs.msg', 'diagnostic_msgs.msg',
+          'std_srvs.srv', 'rosgraph_msgs.msg', 'hypothesis', 'vdc_mm_control'):
+    importlib.import_module(m)
+PY
+echo "$want" > "$stamp"
+echo "bootstrap: environment ready in $VENV"

@@ -1,0 +1,132 @@
+"""The shared node helpers: parameter validation, command/state parsing, diagnostics."""
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from vdc_mm_control.ros_common.diagnostics import Diagnostics, RejectLog, WARN
+from vdc_mm_control.ros_common.errors import MessageError, ParameterError
+from vdc_mm_control.ros_common.messages import (JointStateCache, make_command, parse_command,
+                                                quaternion_to_yaw, sec_to_stamp, stamp_to_sec,
+                                                yaw_to_quaternion)
+from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec
+
+SPECS = (
+    ParamSpec('rate', 100.0, 'loop rate [Hz]', min=1.0, max=2000.0),
+    ParamSpec('joints', ['a', 'b'], 'joints', read_only=True, min_length=1),
+    ParamSpec('mode', 'vdc', 'mode', choices=('vdc', 'pd')),
+    ParamSpec('gains', [1.0, 2.0], 'one per joint', length='joints', min=0.0),
+    ParamSpec('ids', [1, 2], 'servo ids', length='joints', min=0, max=252),
+)
+
+
+def make(ctx, args=()):
+    node = Node('probe', context=ctx, cli_args=['--ros-args', *args])
+    return node, ParameterSet(node, SPECS)
+
+
+def test_defaults_and_int_for_float(ros_context):
+    node, ps = make(ros_context, ['-p', 'rate:=500', '-p', 'gains:=[3, 4]'])
+    assert ps['rate'] == 500.0 and isinstance(ps['rate'], float)
+    assert ps['gains'] == [3.0, 4.0]
+    assert ps['joints'] == ['a', 'b'] and ps['mode'] == 'vdc'
+    node.destroy_node()
+
+
+@pytest.mark.parametrize('arg, name', [
+    ('rate:=0.5', 'rate'), ('rate:=abc', 'rate'), ('mode:=lqr', 'mode'),
+    ('gains:=[1.0]', 'gains'), ('gains:=[1.0, -2.0]', 'gains'), ('ids:=[1, 300]', 'ids'),
+    ('gains:=[1.0, .nan]', 'gains'), ('joints:=[]', 'joints'),
+])
+def test_bad_startup_value_names_the_parameter(ros_context, arg, name):
+    with pytest.raises(ParameterError) as err:
+        make(ros_context, ['-p', arg])
+    assert err.value.name == name
+    assert f"'{name}'" in str(err.value)
+
+
+def test_live_change_validated(ros_context):
+    changed = []
+    node = Node('probe', context=ros_context)
+    ps = ParameterSet(node, SPECS, on_change=changed.append)
+    ok = node.set_parameters([Parameter('rate', value=250.0)])[0]
+    assert ok.successful and ps['rate'] == 250.0 and changed == [['rate']]
+    bad = node.set_parameters([Parameter('gains', value=[1.0, 2.0, 3.0])])[0]
+    assert not bad.successful and 'gains' in bad.reason
+    bad = node.set_parameters([Parameter('rate', value=-1.0)])[0]
+    assert not bad.successful and ps['rate'] == 250.0
+    ro = node.set_parameters([Parameter('joints', value=['x'])])[0]
+    assert not ro.successful
+    node.destroy_node()
+
+
+def test_cross_check(ros_context):
+    def cross(values):
+        if values['mode'] == 'pd' and values['rate'] > 1000.0:
+            return 'rate', 'pd mode supports at most 1000 Hz'
+        return None
+    node = Node('probe', context=ros_context, cli_args=['--ros-args', '-p', 'mode:=pd'])
+    ps = ParameterSet(node, SPECS, cross_check=cross)
+    res = node.set_parameters([Parameter('rate', value=1500.0)])[0]
+    assert not res.successful and 'rate' in res.reason and ps['rate'] == 100.0
+    node.destroy_node()
+
+
+def test_parse_command():
+    assert np.allclose(parse_command(make_command([1.0, 2.0]), 2), [1.0, 2.0])
+    with pytest.raises(MessageError):
+        parse_command(make_command([1.0]), 2)
+    msg = Float64MultiArray()
+    msg.data = [1.0, float('nan')]
+    with pytest.raises(MessageError):
+        parse_command(msg, 2)
+
+
+def js(names, pos, vel, eff=None, t=1.5):
+    m = JointState()
+    m.header.stamp = sec_to_stamp(t)
+    m.name, m.position, m.velocity = names, pos, vel
+    m.effort = eff if eff is not None else [0.0] * len(names)
+    return m
+
+
+def test_joint_state_cache_merges_by_name():
+    c = JointStateCache(['a', 'b', 'c'])
+    assert c.update(js(['c', 'x', 'a'], [3.0, 9.0, 1.0], [30.0, 9.0, 10.0])) == 2
+    assert not c.complete() and c.missing() == ['b']
+    c.update(js(['b'], [2.0], [20.0], t=2.0))
+    assert c.complete()
+    assert np.allclose(c.position, [1, 2, 3]) and np.allclose(c.velocity, [10, 20, 30])
+    assert c.oldest_stamp() == pytest.approx(1.5)
+    with pytest.raises(MessageError):
+        c.update(js(['a', 'b'], [1.0], [1.0, 2.0]))
+    with pytest.raises(MessageError):
+        c.update(js(['a'], [float('inf')], [0.0]))
+    assert np.allclose(c.position, [1, 2, 3])
+
+
+def test_time_and_yaw_helpers():
+    assert stamp_to_sec(sec_to_stamp(12.345678901)) == pytest.approx(12.345678901, abs=1e-9)
+    for yaw in (-3.0, -0.5, 0.0, 1.0, 3.1):
+        assert quaternion_to_yaw(*yaw_to_quaternion(yaw)) == pytest.approx(yaw)
+
+
+def test_diagnostics_and_reject_log(ros_node):
+    target = Node('diag_source', context=ros_node.context)
+    ros_node.executor.add_node(target)
+    log = RejectLog(target, '/cmd')
+    diag = Diagnostics(target, hardware_id='unit-test', period=0.2)
+    diag.add_task('input', lambda: (log.level(), 'inputs', log.values()))
+    got = ros_node.subscribe(DiagnosticArray, '/diagnostics')
+    log.reject('wrong length')
+    log.reject('wrong length')
+    assert ros_node.spin_until(lambda: len(got) > 0, timeout=10.0)
+    st = got[-1].status[0]
+    assert st.name == 'diag_source: input' and st.level == WARN and st.hardware_id == 'unit-test'
+    assert {kv.key: kv.value for kv in st.values}['/cmd rejected'] == '2'
+    ros_node.executor.remove_node(target)
+    target.destroy_node()

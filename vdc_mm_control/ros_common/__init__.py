@@ -1,0 +1,1 @@
+"""Small helpers shared by the package's rclpy nodes (parameters, diagnostics, QoS, messages)."""

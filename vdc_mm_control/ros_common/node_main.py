@@ -1,0 +1,88 @@
+"""The one ``main()`` every node uses: init, spin, clean shutdown on Ctrl-C or SIGTERM."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from typing import Callable, List, Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from vdc_mm_control.ros_common.errors import StartupError
+
+#: Exit codes: 0 clean stop, 1 runtime failure, 2 bad parameter or failed start-up.
+EXIT_OK, EXIT_FAILURE, EXIT_STARTUP = 0, 1, 2
+
+
+def _raise_keyboard_interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
+    raise KeyboardInterrupt
+
+
+def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
+    """
+    Create the node from ``factory`` and spin it until Ctrl-C/SIGTERM; return the exit code.
+
+    Signals are handled here, not by rclpy, so the context is still alive while the node's
+    ``shutdown_safely()`` (if it has one) zeroes efforts, publishes a last message or switches
+    torque off. A node may implement ``run(executor)`` to drive its own loop instead of
+    ``executor.spin_once``; it must return when ``rclpy.ok()`` turns false or raise
+    KeyboardInterrupt. :class:`StartupError` (and :class:`ParameterError`) raised by the factory
+    is logged as fatal and gives exit code 2.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _raise_keyboard_interrupt)
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    node: Optional[Node] = None
+    executor = SingleThreadedExecutor()
+    code = EXIT_OK
+    try:
+        try:
+            node = factory()
+        except StartupError as exc:
+            rclpy.logging.get_logger('vdc_mm_control').fatal(str(exc))
+            print(f'[FATAL] {exc}', file=sys.stderr, flush=True)
+            return EXIT_STARTUP
+        executor.add_node(node)
+        runner = getattr(node, 'run', None)
+        if callable(runner):
+            runner(executor)
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        rclpy.logging.get_logger('vdc_mm_control').fatal(str(exc))
+        print(f'[FATAL] {exc}', file=sys.stderr, flush=True)
+        code = EXIT_STARTUP
+    except Exception as exc:  # noqa: B902 - last line of defence: log, stop safely, exit 1
+        rclpy.logging.get_logger('vdc_mm_control').fatal(f'unhandled error: {exc!r}')
+        import traceback
+        traceback.print_exc()
+        code = EXIT_FAILURE
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            stop = getattr(node, 'shutdown_safely', None)
+            if callable(stop):
+                try:
+                    stop()
+                except Exception as exc:  # noqa: B902 - still destroy the node
+                    print(f'[ERROR] shutdown_safely failed: {exc!r}', file=sys.stderr)
+                    code = code or EXIT_FAILURE
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return code
+
+
+def main_for(factory: Callable[[], Node]) -> Callable[[Optional[List[str]]], None]:
+    """Return a console-script ``main(args=None)`` that runs ``factory`` and exits with its code."""
+    def main(args: Optional[List[str]] = None) -> None:
+        sys.exit(run_node(factory, args if args is not None else sys.argv))
+    return main
