@@ -130,3 +130,17 @@ def test_diagnostics_and_reject_log(ros_node):
     assert {kv.key: kv.value for kv in st.values}['/cmd rejected'] == '2'
     ros_node.executor.remove_node(target)
     target.destroy_node()
+
+
+def test_empty_list_default(ros_context):
+    specs = (ParamSpec('names', [], 'optional names', type=Parameter.Type.STRING_ARRAY),
+             ParamSpec('gains', [], 'optional gains', type=Parameter.Type.DOUBLE_ARRAY))
+    node = Node('probe', context=ros_context)
+    ps = ParameterSet(node, specs)
+    assert ps['names'] == [] and ps['gains'] == []
+    node.destroy_node()
+    node = Node('probe2', context=ros_context,
+                cli_args=['--ros-args', '-p', 'names:=[a]', '-p', 'gains:=[1.0, 2.5]'])
+    ps = ParameterSet(node, specs)
+    assert ps['names'] == ['a'] and ps['gains'] == [1.0, 2.5]
+    node.destroy_node()

@@ -234,8 +234,15 @@ class ParameterSet:
     def _declare(self, spec: ParamSpec) -> Any:
         desc = _descriptor(spec)
         try:
-            if spec.default is None:
+            empty = isinstance(spec.default, (list, tuple)) and len(spec.default) == 0
+            if desc.dynamic_typing:  # numbers: None (required) or [] are fine as defaults
+                value = self._node.declare_parameter(
+                    spec.name, [] if empty else spec.default, desc).value
+            elif spec.default is None or empty:
+                # required, or an empty list (rclpy would infer BYTE_ARRAY from [])
                 value = self._node.declare_parameter(spec.name, spec.ptype, desc).value
+                if value is None and empty:
+                    value = []
             else:
                 default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
                 value = self._node.declare_parameter(spec.name, default, desc).value
