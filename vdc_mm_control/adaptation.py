@@ -1,0 +1,89 @@
+"""Parameter bounds and Zhu's projection adaptation, discretised (vdc_math.md section 5)."""
+
+import math
+from typing import Tuple
+
+import numpy as np
+
+from vdc_mm_control.exceptions import GainError
+from vdc_mm_control.model import RobotModel
+
+#: Additive floor of a bound as a fraction of the parameter's natural scale (see body_bounds).
+ZERO_MARGIN = 0.2
+
+
+def body_bounds(theta: np.ndarray, factor: float, mass_scale: float,
+                length_scale: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Return (lo, hi) for one body's theta13.
+
+    theta_nom +- max(factor |theta_nom|, factor * ZERO_MARGIN * scale), scale = m_s, m_s L,
+    m_s L^2 for mass, first and second moments; i.e. nominal*[1-f, 1+f] (swapped for a negative
+    nominal) with an additive margin for zero/small nominals. Then the sign constraints:
+    m >= 0, m c_i^2 >= 0, I_ii >= 0.
+    """
+    scale = np.array([mass_scale] + [mass_scale * length_scale] * 3
+                     + [mass_scale * length_scale ** 2] * 9)
+    half = np.maximum(factor * np.abs(theta), factor * ZERO_MARGIN * scale)
+    lo, hi = theta - half, theta + half
+    nonneg = [0, 4, 5, 6, 10, 11, 12]
+    lo[nonneg] = np.maximum(lo[nonneg], 0.0)
+    return lo, hi
+
+
+def actuator_bounds(theta: np.ndarray, factor: float, effort_limit: float,
+                    jm_max: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Return (lo, hi) for [J_m, f_v, f_c, f_0].
+
+    J_m in [0, max(jm_max, (1+f) J_nom)], f_v and f_c nominal*[1-f, 1+f] with additive floors
+    (0.02 N m s/rad, 0.02 N m) and >= 0, f_0 in +-f0max, f0max = 5 % of the effort limit
+    (0.2 N m when unlimited).
+    """
+    jm, fv, fc, _ = (float(x) for x in theta)
+    f0max = 0.05 * effort_limit if math.isfinite(effort_limit) else 0.2
+    lo = np.array([max(0.0, (1 - factor) * jm), max(0.0, fv - max(factor * fv, 0.02)),
+                   max(0.0, fc - max(factor * fc, 0.02)), -f0max])
+    hi = np.array([max(jm_max, (1 + factor) * jm), fv + max(factor * fv, 0.02),
+                   fc + max(factor * fc, 0.02), f0max])
+    return lo, hi
+
+
+def model_bounds(model: RobotModel, nominal: np.ndarray, factor: float = 0.5,
+                 jm_max: float = 0.01) -> Tuple[np.ndarray, np.ndarray]:
+    """Return flat (lo, hi) for the model's parameter vector (layout of RobotModel labels).
+
+    factor: relative half-width (`parameter_bounds`), in (0, 1]; jm_max: upper bound of an
+    actuator inertia whose nominal is 0 [kg m^2].
+    """
+    if not (0.0 < factor and math.isfinite(factor)):
+        raise GainError(f'parameter_bounds factor must be > 0, got {factor}')
+    nb = model.n_joints + (1 if model.is_mobile else 0)
+    masses = [nominal[13 * i] for i in range(nb) if nominal[13 * i] > 0]
+    m_ref = 0.1 * float(np.median(masses)) if masses else 0.01
+    lo = np.empty_like(nominal)
+    hi = np.empty_like(nominal)
+    for i in range(nb):
+        th = nominal[13 * i: 13 * i + 13]
+        m = th[0]
+        com = np.linalg.norm(th[1:4]) / m if m > 0 else 0.0
+        k = i - (1 if model.is_mobile else 0)
+        child = [j for j in model.joints if j.parent == k]
+        reach = max([np.linalg.norm(j.translation) for j in child], default=0.0)
+        lo[13 * i:13 * i + 13], hi[13 * i:13 * i + 13] = body_bounds(
+            th, factor, max(m, m_ref), max(com, reach, 0.05))
+    off = 13 * nb
+    for k in range(model.n_joints):
+        sl = slice(off + 4 * k, off + 4 * k + 4)
+        lo[sl], hi[sl] = actuator_bounds(nominal[sl], factor, model.effort_limits[k], jm_max)
+    return lo, hi
+
+
+def projection_step(theta: np.ndarray, s: np.ndarray, rate: np.ndarray, dt: float,
+                    lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Return theta[k+1] = clip(theta + dt rho kappa s, lo, hi), Zhu's P function (section 5.3).
+
+    kappa = 0 where (theta <= lo and s <= 0) or (theta >= hi and s >= 0), else 1. For theta
+    inside [lo, hi] this equals clip(theta + dt rho s, lo, hi), which is what the controller's
+    hot path computes.
+    """
+    kappa = ~(((theta <= lo) & (s <= 0.0)) | ((theta >= hi) & (s >= 0.0)))
+    return np.clip(theta + dt * rate * kappa * s, lo, hi)

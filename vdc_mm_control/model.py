@@ -1,0 +1,433 @@
+"""Robot model for the VDC core: URDF -> rigid bodies, joints, platform kinematics, nominal params.
+
+Pinocchio parses the URDF (it lumps links on fixed joints - caster, payload, tool - into their
+parent body and expresses every inertia in the child joint frame = URDF link frame); this module
+adds what VDC needs on top (vdc_math.md sections 1, 3.2, 6): the body tree in joint order, the
+joint z vectors, the differential-drive Jacobian Jw of the root body, limits and nominal
+parameters. No ROS imports.
+"""
+
+import copy
+from dataclasses import dataclass
+import math
+from typing import Dict, List, Optional, Sequence
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+
+from vdc_mm_control.exceptions import ModelError
+from vdc_mm_control.regressor import (ACTUATOR_PARAM_NAMES, BODY_PARAM_NAMES,
+                                      theta_from_inertia)
+
+BASES = ('differential_drive', 'fixed')
+
+#: Minus gravity (z-up world) in the root frame when the root is level [m/s^2].
+GRAVITY_UP = np.array([0.0, 0.0, 9.81])
+
+_REVOLUTE_TYPES = ('JointModelRX', 'JointModelRY', 'JointModelRZ', 'JointModelRevoluteUnaligned',
+                   'JointModelRUBX', 'JointModelRUBY', 'JointModelRUBZ',
+                   'JointModelRevoluteUnboundedUnaligned')
+_PRISMATIC_TYPES = ('JointModelPX', 'JointModelPY', 'JointModelPZ',
+                    'JointModelPrismaticUnaligned')
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """One actuated joint and the rigid body (its child link) it moves.
+
+    rotation/translation: placement of the joint frame in the parent body frame at q = 0.
+    axis: unit joint axis in the child (joint) frame; z6 = [0; axis] (revolute) or [axis; 0].
+    parent: index of the parent body in joint order, -1 for the root (platform or fixed base).
+    """
+
+    name: str
+    link: str
+    kind: str
+    continuous: bool
+    axis: np.ndarray
+    rotation: np.ndarray
+    translation: np.ndarray
+    parent: int
+    pin_id: int
+    idx_q: int
+    idx_v: int
+    nq: int
+
+    @property
+    def z6(self) -> np.ndarray:
+        """Return the 6-D joint vector z (linear first)."""
+        z = np.zeros(6)
+        if self.kind == 'revolute':
+            z[3:] = self.axis
+        else:
+            z[:3] = self.axis
+        return z
+
+
+def _parse_urdf(path: str) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ModelError(f'cannot read URDF {path!r}: {exc}') from exc
+
+
+def _urdf_joint_data(root: ET.Element) -> Dict[str, dict]:
+    out = {}
+    for j in root.findall('joint'):
+        lim = j.find('limit')
+        jtype = j.get('type')
+
+        def attr(name: str, default: float) -> float:
+            if lim is None or lim.get(name) is None:
+                return default
+            return float(lim.get(name))
+        eff = attr('effort', math.inf)
+        vel = attr('velocity', math.inf)
+        lo, hi = attr('lower', -math.inf), attr('upper', math.inf)
+        if jtype == 'continuous':
+            lo, hi = -math.inf, math.inf
+        out[j.get('name')] = dict(
+            type=jtype, child=j.find('child').get('link'), parent=j.find('parent').get('link'),
+            effort=eff if eff > 0 else math.inf, velocity=vel if vel > 0 else math.inf,
+            lower=lo, upper=hi)
+    return out
+
+
+def _cylinder_radius(root: ET.Element, link: str) -> Optional[float]:
+    for lk in root.findall('link'):
+        if lk.get('name') != link:
+            continue
+        for col in lk.findall('collision'):
+            cyl = col.find('geometry/cylinder')
+            if cyl is not None and cyl.get('radius') is not None:
+                return float(cyl.get('radius'))
+    return None
+
+
+def _axis_of(jmodel) -> np.ndarray:
+    jdata = jmodel.createData()
+    q0 = np.zeros(jmodel.nq)
+    if jmodel.nq == 2:
+        q0[0] = 1.0
+    jmodel.calc(jdata, q0)
+    return np.array(jdata.S).reshape(6)
+
+
+def _body_link_name(pmodel: pin.Model, jid: int) -> str:
+    for f in pmodel.frames:
+        if f.type == pin.FrameType.BODY and f.parentJoint == jid:
+            return f.name
+    return pmodel.names[jid]
+
+
+class RobotModel:
+    """Kinematic/dynamic description of a serial arm on a differential-drive or fixed base.
+
+    Joint order everywhere: wheels (right, left), then arm joints in chain order. Bodies are the
+    child links of these joints, in the same order; the root body (platform) is separate.
+    """
+
+    def __init__(self, pin_model: pin.Model, base: str, wheel_joints: Sequence[str],
+                 arm_joints: Sequence[str], ee_frame: Optional[str],
+                 wheel_radii: Optional[Sequence[float]], limits: Dict[str, dict],
+                 urdf_path: str = '') -> None:
+        """Build from a parsed Pinocchio model; use `from_urdf` instead of calling this."""
+        self.pin_model = pin_model
+        self.base = base
+        self.urdf_path = urdf_path
+        self.wheel_joints = list(wheel_joints)
+        self.arm_joints = list(arm_joints)
+        self.joint_names = self.wheel_joints + self.arm_joints
+        self.n_joints = len(self.joint_names)
+        self.n_wheels = len(self.wheel_joints)
+        self.is_mobile = base == 'differential_drive'
+        self._limits = limits
+        self._wheel_radii = None if wheel_radii is None else [float(r) for r in wheel_radii]
+        self.ee_frame = ee_frame
+        self.joints = self._extract_joints()
+        self.root_link = _body_link_name(pin_model, 1 if self.is_mobile else 0)
+        self.gravity_root = GRAVITY_UP.copy()
+        self.jw = self._wheel_jacobian() if self.is_mobile else None
+        self.selection = self._selection_matrix()
+        self.ee_frame_id = None
+        if ee_frame is not None:
+            if not pin_model.existFrame(ee_frame):
+                raise ModelError(f"ee_frame '{ee_frame}' is not a link/frame of the URDF")
+            self.ee_frame_id = pin_model.getFrameId(ee_frame)
+        self.effort_limits = np.array([limits[n]['effort'] for n in self.joint_names])
+        self.velocity_limits = np.array([limits[n]['velocity'] for n in self.joint_names])
+        self.position_lower = np.array([limits[n]['lower'] for n in self.joint_names])
+        self.position_upper = np.array([limits[n]['upper'] for n in self.joint_names])
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(cls, path: str, base: str = 'differential_drive',
+                  wheel_joints: Sequence[str] = ('wheel_right_joint', 'wheel_left_joint'),
+                  arm_joints: Sequence[str] = ('arm_joint_1', 'arm_joint_2', 'arm_joint_3'),
+                  ee_frame: Optional[str] = 'ee_link',
+                  wheel_radius: Optional[float] = None) -> 'RobotModel':
+        """Load a URDF. base: 'differential_drive' (2 wheel joints) or 'fixed' (no wheels).
+
+        wheel_radius [m] overrides the radius of the wheel links' collision cylinders.
+        Raises ModelError naming the offending joint/link for unsupported structures.
+        """
+        if base not in BASES:
+            raise ModelError(f"base must be one of {BASES}, got {base!r}")
+        wheel_joints = list(wheel_joints) if base == 'differential_drive' else list(wheel_joints)
+        if base == 'fixed' and wheel_joints:
+            raise ModelError('base=fixed takes no wheel_joints, got ' + ', '.join(wheel_joints))
+        if base == 'differential_drive' and len(wheel_joints) != 2:
+            raise ModelError(f'differential_drive needs 2 wheel joints (right, left), '
+                             f'got {wheel_joints}')
+        if not arm_joints and base == 'fixed':
+            raise ModelError('a fixed-base model needs at least one arm joint')
+        names = list(wheel_joints) + list(arm_joints)
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ModelError(f'joint listed twice: {sorted(dup)}')
+        root = _parse_urdf(path)
+        limits = _urdf_joint_data(root)
+        for n in names:
+            if n not in limits:
+                raise ModelError(f"joint '{n}' is not in the URDF {path}")
+        radii = None
+        if base == 'differential_drive':
+            radii = []
+            for n in wheel_joints:
+                if wheel_radius is not None:
+                    r = float(wheel_radius)
+                else:
+                    r = _cylinder_radius(root, limits[n]['child'])
+                    if r is None:
+                        raise ModelError(
+                            f"wheel link '{limits[n]['child']}' of joint '{n}' has no collision "
+                            'cylinder; pass wheel_radius=')
+                if not r > 0.0:
+                    raise ModelError(f"wheel radius of '{n}' must be > 0, got {r}")
+                radii.append(r)
+        try:
+            if base == 'differential_drive':
+                pmodel = pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
+            else:
+                pmodel = pin.buildModelFromUrdf(path)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f'Pinocchio cannot parse {path!r}: {exc}') from exc
+        return cls(pmodel, base, wheel_joints, arm_joints, ee_frame, radii, limits, path)
+
+    def _extract_joints(self) -> List[JointInfo]:
+        pm = self.pin_model
+        root_id = 1 if self.is_mobile else 0
+        listed = set(self.joint_names)
+        for jid in range(root_id + 1, pm.njoints):
+            if pm.names[jid] not in listed:
+                raise ModelError(
+                    f"movable joint '{pm.names[jid]}' is not listed in wheel_joints/arm_joints "
+                    '(make it fixed in the URDF, or list it)')
+        pin_ids = {}
+        for n in self.joint_names:
+            if not pm.existJointName(n):
+                kind = self._limits[n]['type']
+                raise ModelError(f"joint '{n}' is of type '{kind}', not an actuated 1-DOF joint")
+            pin_ids[n] = pm.getJointId(n)
+        joints = []
+        for k, n in enumerate(self.joint_names):
+            jid = pin_ids[n]
+            jm = pm.joints[jid]
+            short = jm.shortname()
+            if short in _REVOLUTE_TYPES:
+                kind = 'revolute'
+            elif short in _PRISMATIC_TYPES:
+                kind = 'prismatic'
+            else:
+                raise ModelError(f"joint '{n}': unsupported joint model {short}")
+            s6 = _axis_of(jm)
+            axis = s6[3:] if kind == 'revolute' else s6[:3]
+            axis = axis / np.linalg.norm(axis)
+            parent_pin = pm.parents[jid]
+            if k < self.n_wheels:
+                if parent_pin != root_id:
+                    raise ModelError(f"wheel joint '{n}' must be attached to the root link "
+                                     f"'{_body_link_name(pm, root_id)}'")
+                if kind != 'revolute':
+                    raise ModelError(f"wheel joint '{n}' must be revolute/continuous")
+                parent = -1
+            else:
+                a = k - self.n_wheels
+                if a == 0:
+                    want = root_id
+                else:
+                    want = pin_ids[self.arm_joints[a - 1]]
+                if parent_pin != want:
+                    raise ModelError(
+                        f"arm joint '{n}' is not the child of "
+                        f"'{pm.names[want] if a else _body_link_name(pm, root_id)}' "
+                        '(arm_joints must form one serial chain from the base, in order; '
+                        'branching arms are not supported)')
+                parent = -1 if a == 0 else k - 1
+            pl = pm.jointPlacements[jid]
+            joints.append(JointInfo(
+                name=n, link=_body_link_name(pm, jid), kind=kind, continuous=jm.nq == 2,
+                axis=axis, rotation=np.array(pl.rotation), translation=np.array(pl.translation),
+                parent=parent, pin_id=jid, idx_q=jm.idx_q, idx_v=jm.idx_v, nq=jm.nq))
+        # a movable chain child of an arm link that is not the next arm joint = branching
+        return joints
+
+    def _wheel_jacobian(self) -> np.ndarray:
+        jr, jl = self.joints[0], self.joints[1]
+        ez = np.array([0.0, 0.0, 1.0])
+        ar = jr.rotation @ jr.axis
+        al = jl.rotation @ jl.axis
+        if np.linalg.norm(np.cross(ar, al)) > 1e-6:
+            raise ModelError(f"wheel joints '{jr.name}' and '{jl.name}' have axes that are not "
+                             f'parallel ({ar} vs {al} in the root frame)')
+        for j, a in ((jr, ar), (jl, al)):
+            if abs(a @ ez) > 1e-6:
+                raise ModelError(f"wheel joint '{j.name}' axis {a} is not horizontal in the "
+                                 'root frame (z must be up)')
+        d3 = jl.translation - jr.translation
+        dh = d3 - (d3 @ ez) * ez
+        track = float(np.linalg.norm(dh))
+        if track < 1e-6:
+            raise ModelError(f"wheel joints '{jr.name}' and '{jl.name}' are at the same place")
+        ya = dh / track
+        if np.linalg.norm(np.cross(ya, ar)) > 1e-6:
+            raise ModelError(f"the wheel axes of '{jr.name}'/'{jl.name}' are not along the line "
+                             'joining the wheel centres (not a differential drive)')
+        xa = np.cross(ya, ez)
+        c = 0.5 * (jr.translation + jl.translation)
+        c = c - (c @ ez) * ez
+        rr, rl = self._wheel_radii
+        sr = float(np.sign(ar @ ya))
+        sl = float(np.sign(al @ ya))
+        jw = np.zeros((6, 2))
+        # forward speed of the right/left wheel centre: u_i = s_i r_i phidot_i
+        # yaw rate w = (u_R - u_L)/track, v_origin = (u_R + u_L)/2 x_a - w e_z x c
+        for col, (s, r, sgn) in enumerate(((sr, rr, 1.0), (sl, rl, -1.0))):
+            u = s * r
+            w = sgn * u / track
+            jw[:3, col] = 0.5 * u * xa - w * np.cross(ez, c)
+            jw[3:, col] = w * ez
+        self.wheel_separation = track
+        self.wheel_radius = 0.5 * (rr + rl)
+        self.wheel_radii = (rr, rl)
+        self.axle_center = c
+        return jw
+
+    def _selection_matrix(self) -> np.ndarray:
+        s = np.zeros((self.pin_model.nv, self.n_joints))
+        for k, j in enumerate(self.joints):
+            s[j.idx_v, k] = 1.0
+        if self.is_mobile:
+            s[0:6, 0:2] = self.jw
+        return s
+
+    # ------------------------------------------------------------------ Pinocchio helpers
+    def pin_configuration(self, q: Sequence[float],
+                          base_pose: Optional[pin.SE3] = None) -> np.ndarray:
+        """Return Pinocchio's q for joint positions q [rad or m] (and the root pose if mobile)."""
+        pq = pin.neutral(self.pin_model)
+        if self.is_mobile:
+            pose = pin.SE3.Identity() if base_pose is None else base_pose
+            pq[0:7] = pin.SE3ToXYZQUAT(pose)
+        for k, j in enumerate(self.joints):
+            if j.nq == 2:
+                pq[j.idx_q] = math.cos(q[k])
+                pq[j.idx_q + 1] = math.sin(q[k])
+            else:
+                pq[j.idx_q] = q[k]
+        return pq
+
+    def pin_velocity(self, qd: Sequence[float]) -> np.ndarray:
+        """Return Pinocchio's v = S qd for joint rates qd (nonholonomic root twist included)."""
+        return self.selection @ np.asarray(qd, dtype=float)
+
+    def ee_position(self, q: Sequence[float], base_pose: Optional[pin.SE3] = None) -> np.ndarray:
+        """Return the ee_frame position [m] in the world (mobile) / root (fixed) frame."""
+        if self.ee_frame_id is None:
+            raise ModelError('no ee_frame configured')
+        data = self.pin_model.createData()
+        pin.framesForwardKinematics(self.pin_model, data, self.pin_configuration(q, base_pose))
+        return np.array(data.oMf[self.ee_frame_id].translation)
+
+    # ------------------------------------------------------------------ parameters
+    def body_theta(self, pin_id: int) -> np.ndarray:
+        """Return theta13 of Pinocchio body pin_id (lumped inertia, joint frame)."""
+        inertia = self.pin_model.inertias[pin_id]
+        return theta_from_inertia(inertia.mass, np.array(inertia.lever),
+                                  np.array(inertia.inertia))
+
+    def actuator_theta(self, k: int) -> np.ndarray:
+        """Return the nominal [J_m, f_v, f_c, f_0] of joint k (URDF damping/friction, 0, 0)."""
+        iv = self.joints[k].idx_v
+        pm = self.pin_model
+        return np.array([float(pm.armature[iv]), float(pm.damping[iv]),
+                         float(pm.friction[iv]), 0.0])
+
+    def subsystem_names(self) -> List[str]:
+        """Return subsystem names in parameter-vector order: bodies, then actuators."""
+        names = ['body/' + self.root_link] if self.is_mobile else []
+        names += ['body/' + j.link for j in self.joints]
+        names += ['actuator/' + j.name for j in self.joints]
+        return names
+
+    def nominal_parameters(self) -> Dict[str, np.ndarray]:
+        """Return nominal parameters per subsystem (13 per body, 4 per actuator)."""
+        out = {}
+        if self.is_mobile:
+            out['body/' + self.root_link] = self.body_theta(1)
+        for j in self.joints:
+            out['body/' + j.link] = self.body_theta(j.pin_id)
+        for k, j in enumerate(self.joints):
+            out['actuator/' + j.name] = self.actuator_theta(k)
+        return out
+
+    def parameter_labels(self) -> List[str]:
+        """Return one label per entry of the flat parameter vector ('<subsystem>/<param>')."""
+        labels = []
+        for name in self.subsystem_names():
+            pnames = BODY_PARAM_NAMES if name.startswith('body/') else ACTUATOR_PARAM_NAMES
+            labels += [f'{name}/{p}' for p in pnames]
+        return labels
+
+    def perturbed(self, scale: float, seed: int = 0) -> 'RobotModel':
+        """Return a copy whose bodies and actuators are scaled by random factors in [1-s, 1+s].
+
+        Per body: mass, each COM coordinate and each principal moment of inertia get their own
+        factor (the principal axes are kept; the triangle inequality is restored if needed), so
+        every perturbed body is physically consistent. Per actuator: armature, damping and
+        friction get a factor each. scale = 0 returns an identical model.
+        """
+        if not 0.0 <= scale < 1.0:
+            raise ModelError(f'perturbation scale must be in [0, 1), got {scale}')
+        rng = np.random.default_rng(seed)
+        pm = pin.Model(self.pin_model)
+        first = 1 if self.is_mobile else 1
+        for jid in range(first, pm.njoints):
+            f = rng.uniform(1.0 - scale, 1.0 + scale, size=7)
+            iner = pm.inertias[jid]
+            mass = iner.mass * f[0]
+            com = np.array(iner.lever) * f[1:4]
+            evals, evecs = np.linalg.eigh(np.array(iner.inertia))
+            ev = np.maximum(evals, 0.0) * f[4:7]
+            for _ in range(3):
+                i = int(np.argmax(ev))
+                others = ev.sum() - ev[i]
+                if ev[i] > others:
+                    ev[i] = others
+            inertia = evecs @ np.diag(ev) @ evecs.T
+            pm.inertias[jid] = pin.Inertia(mass, com, 0.5 * (inertia + inertia.T))
+        damping = np.array(pm.damping)
+        friction = np.array(pm.friction)
+        armature = np.array(pm.armature)
+        for j in self.joints:
+            f = rng.uniform(1.0 - scale, 1.0 + scale, size=3)
+            armature[j.idx_v] *= f[0]
+            damping[j.idx_v] *= f[1]
+            friction[j.idx_v] *= f[2]
+        pm.damping = damping
+        pm.friction = friction
+        pm.armature = armature
+        radii = None if self._wheel_radii is None else list(self._wheel_radii)
+        return RobotModel(pm, self.base, self.wheel_joints, self.arm_joints, self.ee_frame,
+                          radii, copy.deepcopy(self._limits), self.urdf_path)
