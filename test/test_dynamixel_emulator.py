@@ -1,0 +1,278 @@
+"""
+The MX-64 emulator's packet layer and table semantics, with the real dynamixel-sdk as client.
+
+Expected bytes are the e-Manual examples quoted in hardware.md 3.1-3.3; expected behaviour is the
+e-Manual's (2.2, 3.7). The SDK is never mocked: it talks to the emulator over a pty.
+"""
+
+import math
+import random
+import sys
+import time
+
+import dynamixel_sdk as sdk
+import pytest
+
+from vdc_mm_control.dynamixel import packets as pk
+from vdc_mm_control.dynamixel.emulator import MotorModel, MX64Emulator
+
+# e-Manual addresses typed here (independent of control_table.py).
+P2_GOAL_CURRENT, P2_TORQUE_ENABLE, P2_OPERATING_MODE, P2_CURRENT_LIMIT = 102, 64, 11, 38
+P2_BUS_WATCHDOG, P2_HW_ERROR, P2_RDT = 98, 70, 9
+P2_PRESENT_CURRENT, P2_PRESENT_VELOCITY, P2_PRESENT_POSITION = 126, 128, 132
+P1_TORQUE_ENABLE, P1_TORQUE_MODE, P1_GOAL_TORQUE, P1_CURRENT = 24, 70, 71, 68
+
+
+@pytest.fixture(autouse=True)
+def _short_gil_slices():
+    # The SDK busy-waits holding the GIL; let the in-process emulator thread run often.
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    yield
+    sys.setswitchinterval(old)
+
+
+def _open(emu, protocol):
+    port = sdk.PortHandler(emu.device)
+    assert port.openPort()
+    return port, sdk.PacketHandler(protocol)
+
+
+@pytest.fixture
+def p2():
+    emu = MX64Emulator(2.0, [1, 2, 3], timing=False).start()
+    port, ph = _open(emu, 2.0)
+    yield emu, port, ph
+    port.closePort()
+    emu.stop()
+
+
+@pytest.fixture
+def p1():
+    emu = MX64Emulator(1.0, [1, 2, 3], timing=False).start()
+    port, ph = _open(emu, 1.0)
+    yield emu, port, ph
+    port.closePort()
+    emu.stop()
+
+
+# --- framing ----------------------------------------------------------------------------------
+def test_crc_check_value_and_sdk_agreement():
+    assert pk.crc16(b'123456789') == 0xFEE8
+    ph = sdk.PacketHandler(2.0)
+    rng = random.Random(1)
+    for _ in range(50):
+        data = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 60)))
+        assert pk.crc16(data) == ph.updateCRC(0, list(data), len(data))
+
+
+def test_emanual_example_packets():
+    assert pk.p2_instruction(1, 0x01) == bytes.fromhex('FFFFFD0001030001194E')
+    assert pk.p2_instruction(1, 0x02, bytes.fromhex('84000400')) == bytes.fromhex(
+        'FFFFFD00010700028400 04001D15'.replace(' ', ''))
+    assert pk.p2_status(1, 0, bytes.fromhex('A6000000')) == bytes.fromhex(
+        'FFFFFD0001080055 00A60000008CC0'.replace(' ', ''))
+    assert pk.p1_instruction(1, 0x03, bytes.fromhex('0C64AA')) == bytes.fromhex(
+        'FFFF0105030C64AADC')
+
+
+def test_stuffing_matches_the_sdk():
+    ph = sdk.PacketHandler(2.0)
+    params = bytes.fromhex('FFFFFD00FFFFFDFD01')
+    ours = pk.p2_status(7, 0, params)
+    assert ours.count(bytes.fromhex('FFFFFDFD')) == 2
+    destuffed = ph.removeStuffing(list(ours))
+    n = destuffed[5] | destuffed[6] << 8
+    assert bytes(destuffed[9:7 + n - 2]) == params
+    assert pk.unstuff(pk.stuff(params)) == params
+
+
+def test_parser_resyncs_after_garbage():
+    p = pk.Parser(2.0)
+    p.feed(b'\x00\xff\x13' + pk.p2_instruction(3, 0x01) + b'\xff\xff')
+    inst = p.next()
+    assert (inst.dxl_id, inst.inst, inst.crc_ok) == (3, 0x01, True)
+    assert p.next() is None
+
+
+# --- P2 behaviour through the SDK ---------------------------------------------------------------
+def test_p2_ping_and_missing_id(p2):
+    emu, port, ph = p2
+    assert ph.ping(port, 2)[:2] == (311, sdk.COMM_SUCCESS)
+    assert ph.ping(port, 9)[1] == sdk.COMM_RX_TIMEOUT
+
+
+def test_p2_eeprom_locked_while_torque_on(p2):
+    emu, port, ph = p2
+    assert ph.write1ByteTxRx(port, 1, P2_OPERATING_MODE, 0) == (sdk.COMM_SUCCESS, 0)
+    assert ph.write1ByteTxRx(port, 1, P2_TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
+    rc, err = ph.write1ByteTxRx(port, 1, P2_OPERATING_MODE, 3)
+    assert rc == sdk.COMM_SUCCESS and err == 7                      # Access Error
+    assert emu.read_item(1, 'operating_mode') == 0
+
+
+def test_p2_mode_switch_resets_goal_current_to_current_limit(p2):
+    emu, port, ph = p2
+    limit = ph.read2ByteTxRx(port, 2, P2_CURRENT_LIMIT)[0]
+    assert ph.write2ByteTxRx(port, 2, P2_GOAL_CURRENT, 0)[0] == sdk.COMM_SUCCESS
+    assert ph.write1ByteTxRx(port, 2, P2_OPERATING_MODE, 0)[0] == sdk.COMM_SUCCESS
+    assert ph.read2ByteTxRx(port, 2, P2_GOAL_CURRENT)[0] == limit == 1941
+
+
+def test_p2_sync_write_and_sync_read(p2):
+    emu, port, ph = p2
+    gsw = sdk.GroupSyncWrite(port, ph, P2_GOAL_CURRENT, 2)
+    for i, v in ((1, 100), (2, -100), (3, 0)):
+        gsw.addParam(i, [v & 0xFF, (v >> 8) & 0xFF])
+    for i in (1, 2, 3):
+        ph.write1ByteTxRx(port, i, P2_OPERATING_MODE, 0)
+    assert gsw.txPacket() == sdk.COMM_SUCCESS
+    assert ph.ping(port, 3)[1] == sdk.COMM_SUCCESS       # the bus is sequential: written now
+    assert [emu.read_item(i, 'goal_current') for i in (1, 2, 3)] == [100, -100, 0]
+    emu.set_state(1, position=2049 * 2 * math.pi / 4096)
+    gsr = sdk.GroupSyncRead(port, ph, P2_PRESENT_CURRENT, 10)
+    for i in (1, 2, 3):
+        gsr.addParam(i)
+    assert gsr.txRxPacket() == sdk.COMM_SUCCESS
+    assert gsr.getData(1, P2_PRESENT_POSITION, 4) == 2049
+    assert gsr.fastSyncRead() == sdk.COMM_SUCCESS
+    assert gsr.getData(1, P2_PRESENT_POSITION, 4) == 2049
+
+
+def test_p2_stuffed_reply_decodes(p2):
+    """Present Current -1 (FF FF) then a velocity whose low byte is FD forces stuffing."""
+    emu, port, ph = p2
+    emu.freeze(1)
+    emu.write_item(1, 'present_current', -1)
+    emu.write_item(1, 'present_velocity', -3)          # FD FF FF FF
+    emu.write_item(1, 'present_position', 1234)
+    data, rc, err = ph.readTxRx(port, 1, P2_PRESENT_CURRENT, 10)
+    assert rc == sdk.COMM_SUCCESS
+    assert bytes(data[:6]) == bytes.fromhex('FFFFFDFFFFFF')
+    assert data[6] | data[7] << 8 == 1234
+
+
+def test_p2_bus_watchdog_trip(p2):
+    emu, port, ph = p2
+    ph.write1ByteTxRx(port, 1, P2_OPERATING_MODE, 0)
+    ph.write1ByteTxRx(port, 1, P2_TORQUE_ENABLE, 1)
+    ph.write1ByteTxRx(port, 1, P2_BUS_WATCHDOG, 2)        # 40 ms
+    time.sleep(0.1)
+    value = ph.read1ByteTxRx(port, 1, P2_BUS_WATCHDOG)[0]
+    assert value == 0xFF                                 # -1: tripped
+    rc, err = ph.write2ByteTxRx(port, 1, P2_GOAL_CURRENT, 10)
+    assert err == 4                                      # Data Range Error
+    assert ph.write1ByteTxRx(port, 1, P2_BUS_WATCHDOG, 0) == (sdk.COMM_SUCCESS, 0)
+    assert ph.write2ByteTxRx(port, 1, P2_GOAL_CURRENT, 10) == (sdk.COMM_SUCCESS, 0)
+
+
+def test_p2_hardware_error_alert_and_reboot(p2):
+    emu, port, ph = p2
+    ph.write1ByteTxRx(port, 3, P2_TORQUE_ENABLE, 1)
+    emu.raise_hardware_error(3, 0x20)
+    value, rc, err = ph.read1ByteTxRx(port, 3, P2_HW_ERROR)
+    assert (value, rc, err & 0x80) == (0x20, sdk.COMM_SUCCESS, 0x80)
+    assert ph.read1ByteTxRx(port, 3, P2_TORQUE_ENABLE)[0] == 0   # shutdown cleared it
+    assert ph.reboot(port, 3)[0] == sdk.COMM_SUCCESS
+    time.sleep(emu.boot_time + 0.02)
+    value, rc, err = ph.read1ByteTxRx(port, 3, P2_HW_ERROR)
+    assert (value, rc, err) == (0, sdk.COMM_SUCCESS, 0)
+
+
+def test_p2_dropped_and_corrupted_replies(p2):
+    emu, port, ph = p2
+    emu.drop_replies(2)
+    assert ph.ping(port, 2)[1] == sdk.COMM_RX_TIMEOUT
+    emu.corrupt_replies(2)
+    assert ph.ping(port, 2)[1] == sdk.COMM_RX_CORRUPT
+    assert ph.ping(port, 2)[1] == sdk.COMM_SUCCESS
+
+
+def test_motor_model_matches_the_analytic_solution(p2):
+    emu, port, ph = p2
+    m = emu.motor
+    ph.write1ByteTxRx(port, 1, P2_OPERATING_MODE, 0)
+    ph.write2ByteTxRx(port, 1, P2_GOAL_CURRENT, 0)
+    ph.write1ByteTxRx(port, 1, P2_TORQUE_ENABLE, 1)
+    th0, _w0, _i0 = emu.motor_state(1)
+    raw = 300
+    t0 = time.monotonic()
+    ph.write2ByteTxRx(port, 1, P2_GOAL_CURRENT, raw)
+    time.sleep(0.3)
+    th, w, amps = emu.motor_state(1)
+    dt = time.monotonic() - t0
+    amps_expected = raw * 3.36e-3
+    assert amps == pytest.approx(amps_expected)
+    w_inf = m.torque_constant * amps_expected / m.damping
+    tau = m.inertia / m.damping
+    # the write's status came back within a few ms of t0: allow that much uncertainty
+    lo = w_inf * (1 - math.exp(-(dt - 0.01) / tau))
+    hi = w_inf * (1 - math.exp(-dt / tau))
+    assert lo - 1e-9 <= w <= hi + 1e-9
+    vel = ph.read4ByteTxRx(port, 1, P2_PRESENT_VELOCITY)[0]
+    vel = vel - (1 << 32) if vel >= 1 << 31 else vel
+    assert vel * 0.229 * 2 * math.pi / 60 == pytest.approx(w, abs=0.05)
+    assert th > th0
+
+
+# --- P1 behaviour through the SDK ---------------------------------------------------------------
+def test_p1_ping_reads_model_number(p1):
+    emu, port, ph = p1
+    assert ph.ping(port, 1)[:2] == (310, sdk.COMM_SUCCESS)
+    assert ph.ping(port, 5)[1] == sdk.COMM_RX_TIMEOUT
+
+
+def test_sdk_defect_1_group_bulk_read_p1_is_broken(p1):
+    """hardware.md 3.6 defect 1: if this starts passing, the bus-layer workaround can go."""
+    emu, port, ph = p1
+    gbr = sdk.GroupBulkRead(port, ph)
+    gbr.addParam(1, 36, 8)
+    with pytest.raises(TypeError):
+        gbr.txPacket()
+    port.is_using = False
+
+
+def test_p1_bulk_read_workaround_and_torque_mode(p1):
+    emu, port, ph = p1
+    for i in (1, 2):
+        ph.write1ByteTxRx(port, i, P1_TORQUE_MODE, 1)
+        ph.write1ByteTxRx(port, i, P1_TORQUE_ENABLE, 1)
+    ph.write2ByteTxRx(port, 1, P1_GOAL_TORQUE, 100)             # CCW, 450 mA
+    ph.write2ByteTxRx(port, 2, P1_GOAL_TORQUE, 100 | 0x400)     # CW
+    gbr = sdk.GroupBulkRead(port, ph)
+    for i in (1, 2, 3):
+        gbr.addParam(i, P1_CURRENT, 2)
+    gbr.makeParam()
+    assert ph.bulkReadTx(port, gbr.param, 9) == sdk.COMM_SUCCESS
+    assert gbr.rxPacket() == sdk.COMM_SUCCESS
+    assert [gbr.getData(i, P1_CURRENT, 2) for i in (1, 2, 3)] == [2148, 1948, 2048]
+
+
+def test_p1_hardware_error_in_status_byte(p1):
+    emu, port, ph = p1
+    emu.raise_hardware_error(2, 0x20)
+    _v, rc, err = ph.read1ByteTxRx(port, 2, 43)
+    assert rc == sdk.COMM_SUCCESS and err & 0x20
+    assert ph.read2ByteTxRx(port, 2, 34)[0] == 0                  # Torque Limit dropped
+    ph.write2ByteTxRx(port, 2, 34, 1023)                          # re-arm
+    assert ph.read1ByteTxRx(port, 2, 43)[2] == 0
+
+
+def test_unplug_and_replug_follow_the_symlink(tmp_path):
+    link = str(tmp_path / 'ttyDXL')
+    emu = MX64Emulator(2.0, [1], link=link, timing=False, motor=MotorModel()).start()
+    try:
+        port, ph = _open(emu, 2.0)
+        assert ph.ping(port, 1)[1] == sdk.COMM_SUCCESS
+        emu.unplug()
+        with pytest.raises(Exception):
+            for _ in range(3):
+                ph.ping(port, 1)
+                port.is_using = False
+        port.is_using = False
+        emu.replug()
+        port2, ph2 = _open(emu, 2.0)
+        assert ph2.ping(port2, 1)[1] == sdk.COMM_SUCCESS
+        port2.closePort()
+    finally:
+        emu.stop()

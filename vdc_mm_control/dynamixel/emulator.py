@@ -1,0 +1,884 @@
+"""
+Protocol-level MX-64 servo emulator on a pseudo-terminal (Protocol 1.0 and 2.0).
+
+The real dynamixel-sdk opens the pty slave (or the ``--link`` symlink to it) like a U2D2. The
+emulator parses instruction packets (CRC/checksum, byte stuffing), keeps one control table per
+servo with the semantics of hardware.md 3.7 (EEPROM lock, operating-mode side effect, bus
+watchdog, shutdown + REBOOT), answers like a servo (error bytes, no answer for a missing ID),
+models wire time (bytes * 10 / baud), Return Delay Time and firmware turnaround, and runs a
+motor model ``J*qdd = Kt*I - b*qd`` so current produces motion. Faults on request: dropped or
+corrupted replies, hardware errors, unplug/replug of the adapter, servo power cycles.
+
+Run it::
+
+    python -m vdc_mm_control.dynamixel.emulator --protocol 2.0 --ids 1 2 3 --link /tmp/ttyDXL
+
+then type ``help`` for the fault-injection commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import math
+import os
+import select
+import sys
+import threading
+import time
+import tty
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+from vdc_mm_control.dynamixel import control_table as ct
+from vdc_mm_control.dynamixel import conversions as cv
+from vdc_mm_control.dynamixel import packets as pk
+
+INST_PING = 0x01
+INST_READ = 0x02
+INST_WRITE = 0x03
+INST_REBOOT = 0x08
+INST_SYNC_READ = 0x82
+INST_SYNC_WRITE = 0x83
+INST_FAST_SYNC_READ = 0x8A
+INST_BULK_READ = 0x92
+INST_BULK_WRITE = 0x93
+
+
+@dataclass
+class MotorModel:
+    """
+    Output-side motor parameters: J*qdd = Kt*I - b*qd (gravity-free).
+
+    Fields:
+        torque_constant: Kt in N·m/A.
+        inertia: J in kg·m^2 (rotor through the gearbox plus link).
+        damping: b in N·m·s/rad (must be > 0).
+        stall_torque: N·m, only used to scale P1 Present Load.
+    """
+
+    torque_constant: float = 1.463
+    inertia: float = 0.02
+    damping: float = 0.5
+    stall_torque: float = 6.0
+
+
+class Servo:
+    """One emulated MX-64: control table memory, semantics and motor state."""
+
+    def __init__(self, protocol: float, dxl_id: int, motor: MotorModel,
+                 firmware: int = 41, initial_position: float = 0.0) -> None:
+        """Create a servo in its power-up state (angle ``initial_position`` rad)."""
+        self.protocol = protocol
+        self.p2 = protocol >= 2.0
+        self.items = ct.P2_ITEMS if self.p2 else ct.P1_ITEMS
+        self.by_name = {it.name: it for it in self.items}
+        self.addr_item: Dict[int, ct.Item] = {}
+        for it in self.items:
+            for k in range(it.size):
+                self.addr_item[it.addr + k] = it
+        self.mem = bytearray(ct.P2_TABLE_SIZE if self.p2 else ct.P1_TABLE_SIZE)
+        self.motor = motor
+        self.firmware = firmware
+        self.theta = initial_position      # rad, continuous
+        self.omega = 0.0                   # rad/s
+        self.amps = 0.0                    # A, actual motor current
+        self.t = time.monotonic()
+        self.last_instruction = self.t
+        self.booting_until = 0.0
+        self.present = True
+        self.frozen = False                # True: present_* items are left as they are
+        self.p1_error = 0                  # P1 status error bits (persistent faults)
+        self.alert = False                 # P2 Alert (shutdown happened, needs REBOOT)
+        self.reset_table(eeprom=True)
+        self.set_item('id', dxl_id)
+
+    # --- memory ---------------------------------------------------------------------------
+    def reset_table(self, eeprom: bool) -> None:
+        """Load defaults: RAM only (reboot) or everything (power-up)."""
+        for it in self.items:
+            if it.eeprom and not eeprom:
+                continue
+            if it.default is not None:
+                self._store(it.addr, it.size, it.default)
+        if self.p2:
+            for k in range(ct.P2_INDIRECT_COUNT):
+                self._store(ct.P2_INDIRECT_ADDRESS_1 + 2 * k, 2, ct.P2_INDIRECT_DATA_1 + k)
+                self.mem[ct.P2_INDIRECT_DATA_1 + k] = 0
+                self._store(ct.P2_INDIRECT_ADDRESS_29 + 2 * k, 2, ct.P2_INDIRECT_DATA_29 + k)
+                self.mem[ct.P2_INDIRECT_DATA_29 + k] = 0
+        self._store(self.by_name['firmware_version'].addr, 1, self.firmware)
+        self.alert = False
+        self.p1_error = 0
+
+    def _store(self, addr: int, size: int, value: int) -> None:
+        self.mem[addr:addr + size] = bytes(cv.le_bytes(int(value), size))
+
+    def get_item(self, name: str) -> int:
+        """Value of a named item (signed where the item is)."""
+        it = self.by_name[name]
+        return cv.from_le(self.mem, it.addr, it.size, it.signed)
+
+    def set_item(self, name: str, value: int) -> None:
+        """Set a named item directly (no access checks; for the emulator and tests)."""
+        it = self.by_name[name]
+        self._store(it.addr, it.size, value)
+
+    def _indirect_target(self, addr: int) -> Optional[int]:
+        if ct.P2_INDIRECT_DATA_1 <= addr < ct.P2_INDIRECT_DATA_1 + ct.P2_INDIRECT_COUNT:
+            slot = ct.P2_INDIRECT_ADDRESS_1 + 2 * (addr - ct.P2_INDIRECT_DATA_1)
+        elif ct.P2_INDIRECT_DATA_29 <= addr < ct.P2_INDIRECT_DATA_29 + ct.P2_INDIRECT_COUNT:
+            slot = ct.P2_INDIRECT_ADDRESS_29 + 2 * (addr - ct.P2_INDIRECT_DATA_29)
+        else:
+            return None
+        target = cv.from_le(self.mem, slot, 2)
+        return None if target == addr else target
+
+    def _is_indirect_address(self, addr: int) -> bool:
+        return (ct.P2_INDIRECT_ADDRESS_1 <= addr < ct.P2_INDIRECT_ADDRESS_1 + 56
+                or ct.P2_INDIRECT_ADDRESS_29 <= addr < ct.P2_INDIRECT_ADDRESS_29 + 56)
+
+    def read(self, addr: int, length: int) -> bytes:
+        """Read ``length`` bytes (indirect data resolved); out-of-table bytes read 0."""
+        out = bytearray()
+        for a in range(addr, addr + length):
+            if self.p2:
+                target = self._indirect_target(a)
+                if target is not None:
+                    a = target
+            out.append(self.mem[a] if 0 <= a < len(self.mem) else 0)
+        return bytes(out)
+
+    def write(self, addr: int, data: bytes) -> int:
+        """Write bytes with the servo's checks; return the P2 error number or P1 error bits."""
+        targets = []
+        for k, b in enumerate(data):
+            a = addr + k
+            if self.p2:
+                t = self._indirect_target(a)
+                if t is not None:
+                    a = t
+            targets.append((a, b))
+        err = self._check_write(targets)
+        if err:
+            return err
+        mode_before = self.get_item('operating_mode') if self.p2 else None
+        for a, b in targets:
+            self.mem[a] = b
+        self._after_write({a for a, _b in targets}, mode_before)
+        return 0
+
+    def _check_write(self, targets: List[Tuple[int, int]]) -> int:
+        torque_on = self.get_item('torque_enable') == 1
+        new = dict(targets)
+        for a, _b in targets:
+            if not 0 <= a < len(self.mem):
+                return ct.P2_ERR_ACCESS if self.p2 else ct.P1_ERR_RANGE
+            it = self.addr_item.get(a)
+            if it is None:
+                if self.p2 and self._is_indirect_address(a):
+                    if torque_on:
+                        return ct.P2_ERR_ACCESS
+                    continue
+                if self.p2 and self._indirect_target(a) is None and (
+                        ct.P2_INDIRECT_DATA_1 <= a < ct.P2_INDIRECT_DATA_1 + 28
+                        or ct.P2_INDIRECT_DATA_29 <= a < ct.P2_INDIRECT_DATA_29 + 28):
+                    continue
+                return ct.P2_ERR_ACCESS if self.p2 else ct.P1_ERR_RANGE
+            if it.access == 'R':
+                return ct.P2_ERR_ACCESS if self.p2 else ct.P1_ERR_RANGE
+            if self.p2 and it.eeprom and torque_on:
+                return ct.P2_ERR_ACCESS
+        if self.p2:
+            goal_names = ('goal_pwm', 'goal_current', 'goal_velocity', 'goal_position')
+            touched = {self.addr_item[a].name for a, _b in targets if a in self.addr_item}
+            if self.get_item('bus_watchdog') == -1 and touched & set(goal_names):
+                return ct.P2_ERR_DATA_RANGE
+            if 'goal_current' in touched:
+                it = self.by_name['goal_current']
+                raw = bytearray(self.mem[it.addr:it.addr + 2])
+                for k in range(2):
+                    raw[k] = new.get(it.addr + k, raw[k])
+                if abs(cv.from_le(raw, 0, 2, True)) > self.get_item('current_limit'):
+                    return ct.P2_ERR_DATA_LIMIT
+            if 'torque_enable' in touched and new.get(64) == 1 and (
+                    self.alert or self.get_item('hardware_error_status')):
+                return ct.P2_ERR_RESULT_FAIL
+        else:
+            touched = {self.addr_item[a].name for a, _b in targets if a in self.addr_item}
+            if 'goal_torque' in touched:
+                it = self.by_name['goal_torque']
+                raw = bytearray(self.mem[it.addr:it.addr + 2])
+                for k in range(2):
+                    raw[k] = new.get(it.addr + k, raw[k])
+                if cv.from_le(raw, 0, 2) > 2047:
+                    return ct.P1_ERR_RANGE
+        return 0
+
+    def _after_write(self, addrs: Iterable[int], mode_before: Optional[int]) -> None:
+        names = {self.addr_item[a].name for a in addrs if a in self.addr_item}
+        if self.p2:
+            if 'operating_mode' in names and self.get_item('operating_mode') != mode_before:
+                # e-Manual NOTE: switching Operating Mode resets Goal Current to Current Limit.
+                self.set_item('goal_current', self.get_item('current_limit'))
+                self.set_item('goal_pwm', self.get_item('pwm_limit'))
+                self.set_item('profile_acceleration', 0)
+                self.set_item('profile_velocity', 0)
+        else:
+            if 'torque_limit' in names and self.get_item('torque_limit') > 0 and self.p1_error:
+                # Re-arming Torque Limit after the fault has cleared lets the motor run again.
+                self.p1_error = 0
+
+    # --- faults -----------------------------------------------------------------------------
+    def hardware_error(self, bits: int) -> None:
+        """Raise a hardware error; with a Shutdown bit, torque goes off (P2) / output 0 (P1)."""
+        if self.p2:
+            self.set_item('hardware_error_status', self.get_item('hardware_error_status') | bits)
+            if bits & self.get_item('shutdown'):
+                self.set_item('torque_enable', 0)
+                self.alert = True
+        else:
+            self.p1_error |= bits
+            if bits & self.get_item('shutdown'):
+                self.set_item('torque_limit', 0)
+
+    def status_error(self) -> int:
+        """Return the persistent part of the ERR byte of every status packet."""
+        if self.p2:
+            return ct.P2_ERR_ALERT if (self.alert or self.get_item('hardware_error_status')) else 0
+        return self.p1_error
+
+    def reboot(self, now: float, boot_time: float) -> None:
+        """P2 REBOOT: RAM back to defaults, hardware error cleared, silent for ``boot_time``."""
+        self.advance(now)
+        self.reset_table(eeprom=False)
+        self.booting_until = now + boot_time
+
+    # --- motor model ------------------------------------------------------------------------
+    def commanded_amps(self) -> float:
+        """Motor current the firmware drives now (A)."""
+        if self.p2:
+            if (self.get_item('torque_enable') != 1 or self.get_item('operating_mode') != 0
+                    or self.get_item('bus_watchdog') == -1):
+                return 0.0
+            return cv.p2_raw_to_amps(self.get_item('goal_current'))
+        if (self.get_item('torque_enable') != 1 or self.get_item('torque_ctrl_mode_enable') != 1
+                or self.p1_error):
+            return 0.0
+        raw = self.get_item('goal_torque')
+        limit = self.get_item('torque_limit')
+        mag = min(raw & cv.P1_MAGNITUDE_MAX, limit)
+        return cv.p1_goal_torque_to_amps(mag | (raw & cv.P1_DIRECTION_BIT))
+
+    def advance(self, now: float) -> None:
+        """Integrate the motor exactly from the last update to ``now`` (piecewise constant I)."""
+        if now <= self.t:
+            return
+        if self.p2:
+            bw = self.get_item('bus_watchdog')
+            if bw > 0 and self.get_item('torque_enable') == 1:
+                trip = self.last_instruction + bw * 0.020
+                if trip < now:
+                    self._integrate(max(self.t, trip))
+                    self.set_item('bus_watchdog', -1)
+        self._integrate(now)
+
+    def _integrate(self, until: float) -> None:
+        dt = until - self.t
+        if dt <= 0.0:
+            return
+        if self.frozen:
+            self.t = until
+            return
+        m = self.motor
+        self.amps = self.commanded_amps()
+        w_inf = m.torque_constant * self.amps / m.damping
+        tau = m.inertia / m.damping
+        e = math.exp(-dt / tau)
+        self.theta += w_inf * dt + (self.omega - w_inf) * tau * (1.0 - e)
+        self.omega = w_inf + (self.omega - w_inf) * e
+        self.t = until
+        self._publish_state(until)
+
+    def _publish_state(self, now: float) -> None:
+        tick = int(now * 1000.0) % 32768
+        if self.p2:
+            self.set_item('present_current', cv.p2_amps_to_raw(self.amps))
+            self.set_item('present_velocity', cv.p2_rad_s_to_raw(self.omega))
+            self.set_item('present_position', cv.rad_to_counts(self.theta))
+            self.set_item('moving', 1 if abs(self.omega) > 0.02 else 0)
+        else:
+            self.set_item('current', cv.p1_amps_to_current_raw(self.amps))
+            self.set_item('present_speed', cv.p1_rad_s_to_raw(self.omega))
+            self.set_item('present_position', cv.rad_to_counts(self.theta) % cv.COUNTS_PER_REV)
+            torque = self.motor.torque_constant * self.amps
+            load = min(1023, int(round(1000.0 * abs(torque) / self.motor.stall_torque)))
+            self.set_item('present_load', load | (cv.P1_DIRECTION_BIT if torque < 0 and load
+                                                  else 0))
+            self.set_item('moving', 1 if abs(self.omega) > 0.02 else 0)
+        self.set_item('realtime_tick', tick)
+
+
+class _Faults:
+    """Pending reply faults for one servo (counted down)."""
+
+    def __init__(self) -> None:
+        self.drop = 0
+        self.corrupt = 0
+
+
+class MX64Emulator:
+    """A bus of emulated MX-64 servos behind a pty (the SDK opens ``port``)."""
+
+    def __init__(self, protocol: float = 2.0, ids: Sequence[int] = (1, 2, 3),
+                 baudrate: int = 1_000_000, link: Optional[str] = None,
+                 timing: bool = True, precise_timing: bool = True,
+                 turnaround: float = 50e-6, boot_time: float = 0.05,
+                 motor: Optional[MotorModel] = None, firmware: int = 41,
+                 model_number: Optional[int] = None,
+                 initial_positions: Optional[Dict[int, float]] = None) -> None:
+        """
+        Create the bus (call :meth:`start`).
+
+        Arguments (keyword meanings):
+            protocol: 1.0 or 2.0.
+            ids: servo IDs present on the bus.
+            baudrate: bit rate used for the wire-time model (bps).
+            link: optional symlink path pointing at the pty slave.
+            timing: model wire time, Return Delay Time and turnaround.
+            precise_timing: spin for the last 1.5 ms of each wait (else sleep only).
+            turnaround: firmware turnaround per reply (s), ~50 us for MX-64.
+            boot_time: silence after REBOOT (s).
+            motor: motor model (same for every servo).
+            firmware: firmware version reported.
+            model_number: override the model number (to test the start-up check).
+            initial_positions: servo angle (rad) per ID at power-up.
+        """
+        self.protocol = float(protocol)
+        self.p2 = self.protocol >= 2.0
+        self.baudrate = baudrate
+        self.byte_time = 10.0 / baudrate
+        self.link = link
+        self.timing = timing
+        self.precise_timing = precise_timing
+        self.turnaround = turnaround
+        self.boot_time = boot_time
+        self.motor = motor or MotorModel()
+        self.firmware = firmware
+        self.lock = threading.RLock()
+        self.servos: Dict[int, Servo] = {}
+        for i in ids:
+            s = Servo(self.protocol, i, self.motor, firmware,
+                      (initial_positions or {}).get(i, 0.0))
+            if model_number is not None:
+                s.set_item('model_number', model_number)
+            self.servos[i] = s
+        self.faults: Dict[int, _Faults] = {i: _Faults() for i in ids}
+        self.stats = {'packets': 0, 'crc_errors': 0, 'replies': 0, 'dropped': 0,
+                      'corrupted': 0, 'garbage_bytes': 0}
+        self.inst_counts: Dict[int, int] = {}
+        self._master: Optional[int] = None
+        self._slave: Optional[int] = None
+        self.port: Optional[str] = None
+        self._thread: Optional[threading.Thread] = None
+        self._stop = threading.Event()
+        self._bus_free = 0.0
+
+    # --- lifecycle --------------------------------------------------------------------------
+    def start(self) -> 'MX64Emulator':
+        """Create the pty (and symlink) and start serving."""
+        self._open_pty()
+        self._bus_free = 0.0
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._serve, name='mx64-emulator', daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and close the pty (removes the symlink)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._close_pty()
+
+    def __enter__(self) -> 'MX64Emulator':
+        """Start on entering a with-block."""
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        """Stop on leaving a with-block."""
+        self.stop()
+
+    def unplug(self) -> None:
+        """Make the adapter disappear: stop serving, close the pty, remove the symlink."""
+        self.stop()
+
+    def replug(self, power_cycle: bool = False) -> None:
+        """
+        Bring the adapter back on a new pty (the symlink follows).
+
+        The servos keep their state unless ``power_cycle``.
+        """
+        if power_cycle:
+            for i in list(self.servos):
+                self.power_cycle(i)
+        self.start()
+
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        for fd in (master, slave):
+            try:
+                tty.setraw(fd)
+            except Exception:  # noqa: B902 - best effort, the SDK sets raw mode too
+                pass
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self.port = os.ttyname(slave)
+        if self.link:
+            tmp = f'{self.link}.tmp{os.getpid()}'
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+            os.symlink(self.port, tmp)
+            os.replace(tmp, self.link)
+
+    def _close_pty(self) -> None:
+        if self.link:
+            try:
+                if os.path.islink(self.link) and os.readlink(self.link) == self.port:
+                    os.unlink(self.link)
+            except OSError:
+                pass
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = None
+
+    @property
+    def device(self) -> str:
+        """Path the SDK should open: the symlink if any, else the pty slave."""
+        return self.link or self.port
+
+    # --- fault injection and inspection (thread-safe) -------------------------------------
+    def drop_replies(self, dxl_id: int, count: int = 1) -> None:
+        """Do not send the next ``count`` status packets of ``dxl_id``."""
+        with self.lock:
+            self.faults[dxl_id].drop += count
+
+    def corrupt_replies(self, dxl_id: int, count: int = 1) -> None:
+        """Flip a bit in the next ``count`` status packets of ``dxl_id`` (CRC then fails)."""
+        with self.lock:
+            self.faults[dxl_id].corrupt += count
+
+    def raise_hardware_error(self, dxl_id: int, bits: int = 0x20) -> None:
+        """Raise a hardware error (default overload) on ``dxl_id``."""
+        with self.lock:
+            s = self.servos[dxl_id]
+            s.advance(time.monotonic())
+            s.hardware_error(bits)
+
+    def power_cycle(self, dxl_id: int) -> None:
+        """Servo loses and regains power: the whole table back to defaults except EEPROM."""
+        with self.lock:
+            s = self.servos[dxl_id]
+            s.advance(time.monotonic())
+            eeprom = {it.name: s.get_item(it.name) for it in s.items if it.eeprom}
+            s.reset_table(eeprom=True)
+            for name, value in eeprom.items():
+                s.set_item(name, value)
+
+    def freeze(self, dxl_id: int, frozen: bool = True) -> None:
+        """Stop (or restart) the motor model so that present_* items keep written values."""
+        with self.lock:
+            s = self.servos[dxl_id]
+            s.advance(time.monotonic())
+            s.frozen = frozen
+
+    def set_present(self, dxl_id: int, present: bool) -> None:
+        """Make one servo answer (True) or stay silent (False)."""
+        with self.lock:
+            self.servos[dxl_id].present = present
+
+    def read_item(self, dxl_id: int, name: str) -> int:
+        """Return the value of a named control-table item (motor state brought up to date)."""
+        with self.lock:
+            s = self.servos[dxl_id]
+            s.advance(time.monotonic())
+            return s.get_item(name)
+
+    def write_item(self, dxl_id: int, name: str, value: int) -> None:
+        """Set a named item directly (bypasses the servo's checks)."""
+        with self.lock:
+            self.servos[dxl_id].set_item(name, value)
+
+    def set_state(self, dxl_id: int, position: Optional[float] = None,
+                  velocity: Optional[float] = None) -> None:
+        """Force the motor state (servo angle in rad, rad/s)."""
+        with self.lock:
+            s = self.servos[dxl_id]
+            s.advance(time.monotonic())
+            if position is not None:
+                s.theta = position
+            if velocity is not None:
+                s.omega = velocity
+            s._publish_state(time.monotonic())
+
+    def motor_state(self, dxl_id: int) -> Tuple[float, float, float]:
+        """Return the true (angle rad, velocity rad/s, current A) of one servo now."""
+        with self.lock:
+            s = self.servos[dxl_id]
+            s.advance(time.monotonic())
+            return s.theta, s.omega, s.amps
+
+    # --- serving ------------------------------------------------------------------------------
+    def _wait_until(self, t: float) -> None:
+        if not self.timing:
+            return
+        while True:
+            rem = t - time.monotonic()
+            if rem <= 0.0:
+                return
+            if not self.precise_timing:
+                time.sleep(rem)
+                return
+            if rem > 0.0015:
+                time.sleep(rem - 0.001)
+
+    def _serve(self) -> None:
+        parser = pk.Parser(self.protocol)
+        master = self._master
+        first_byte_t = None
+        while not self._stop.is_set():
+            try:
+                r, _w, _x = select.select([master], [], [], 0.05)
+            except (OSError, ValueError):
+                return
+            if not r:
+                continue
+            try:
+                data = os.read(master, 4096)
+            except BlockingIOError:
+                continue
+            except OSError:
+                time.sleep(0.01)     # no slave open right now
+                continue
+            if not data:
+                continue
+            now = time.monotonic()
+            if first_byte_t is None or not parser.buf:
+                first_byte_t = now
+            parser.feed(data)
+            while True:
+                inst = parser.next()
+                if inst is None:
+                    break
+                start = max(first_byte_t, self._bus_free)
+                end = start + inst.raw_len * self.byte_time
+                self._bus_free = end
+                self._wait_until(end)
+                try:
+                    self._handle(inst, end)
+                except OSError:
+                    break
+                first_byte_t = time.monotonic()
+            self.stats['garbage_bytes'] = parser.garbage_bytes
+
+    def _reply_servo(self, dxl_id: int, now: float) -> Optional[Servo]:
+        s = self.servos.get(dxl_id)
+        if s is None or not s.present or now < s.booting_until:
+            return None
+        return s
+
+    def _send(self, dxl_id: int, pkt: bytes, t: float, rdt_servo: Optional[Servo]) -> float:
+        """Send one status packet after RDT + turnaround + its wire time; return end time."""
+        if rdt_servo is not None:
+            t += self.turnaround + 2e-6 * rdt_servo.get_item('return_delay_time')
+        t += len(pkt) * self.byte_time
+        f = self.faults.get(dxl_id)
+        with self.lock:
+            if f is not None and f.drop > 0:
+                f.drop -= 1
+                self.stats['dropped'] += 1
+                return t
+            if f is not None and f.corrupt > 0:
+                f.corrupt -= 1
+                self.stats['corrupted'] += 1
+                b = bytearray(pkt)
+                b[len(b) - 3] ^= 0x10
+                pkt = bytes(b)
+        self._wait_until(t)
+        self._bus_free = t
+        os.write(self._master, pkt)
+        self.stats['replies'] += 1
+        return t
+
+    def _status(self, s: Servo, err: int, params: bytes = b'') -> bytes:
+        dxl_id = s.get_item('id')
+        if self.p2:
+            return pk.p2_status(dxl_id, err | s.status_error(), params)
+        return pk.p1_status(dxl_id, err | s.status_error(), params)
+
+    def _srl(self, s: Servo) -> int:
+        return s.get_item('status_return_level')
+
+    def _handle(self, inst: pk.Instruction, now: float) -> None:
+        self.stats['packets'] += 1
+        self.inst_counts[inst.inst] = self.inst_counts.get(inst.inst, 0) + 1
+        with self.lock:
+            for s in self.servos.values():
+                s.advance(now)
+                if inst.crc_ok and (inst.dxl_id == pk.BROADCAST_ID
+                                    or inst.dxl_id == s.get_item('id')
+                                    or inst.inst in (INST_SYNC_WRITE, INST_SYNC_READ,
+                                                     INST_FAST_SYNC_READ, INST_BULK_READ,
+                                                     INST_BULK_WRITE)):
+                    s.last_instruction = now
+        if not inst.crc_ok:
+            self.stats['crc_errors'] += 1
+            s = self._reply_servo(inst.dxl_id, now)
+            if s is not None and inst.dxl_id != pk.BROADCAST_ID:
+                err = ct.P2_ERR_CRC if self.p2 else ct.P1_ERR_CHECKSUM
+                with self.lock:
+                    pkt = self._status(s, err)
+                self._send(inst.dxl_id, pkt, now, s)
+            return
+        if self.p2:
+            self._handle_p2(inst, now)
+        else:
+            self._handle_p1(inst, now)
+
+    # P2 ------------------------------------------------------------------------------------
+    def _handle_p2(self, inst: pk.Instruction, now: float) -> None:
+        p = inst.params
+        code = inst.inst
+        if code == INST_SYNC_WRITE or code == INST_BULK_WRITE:
+            with self.lock:
+                if code == INST_SYNC_WRITE and len(p) >= 4:
+                    addr, length = p[0] | p[1] << 8, p[2] | p[3] << 8
+                    for k in range(4, len(p) - length, length + 1):
+                        s = self._reply_servo(p[k], now)
+                        if s is not None:
+                            s.write(addr, p[k + 1:k + 1 + length])
+                elif code == INST_BULK_WRITE:
+                    k = 0
+                    while k + 5 <= len(p):
+                        addr, length = p[k + 1] | p[k + 2] << 8, p[k + 3] | p[k + 4] << 8
+                        s = self._reply_servo(p[k], now)
+                        if s is not None:
+                            s.write(addr, p[k + 5:k + 5 + length])
+                        k += 5 + length
+            return
+        if code in (INST_SYNC_READ, INST_FAST_SYNC_READ) and len(p) >= 4:
+            addr, length = p[0] | p[1] << 8, p[2] | p[3] << 8
+            ids = list(p[4:])
+            if code == INST_SYNC_READ:
+                t = now
+                for i in ids:
+                    s = self._reply_servo(i, now)
+                    if s is None:
+                        continue
+                    with self.lock:
+                        pkt = self._status(s, 0, s.read(addr, length))
+                    t = self._send(i, pkt, t, s)
+            else:
+                slots = []
+                rdt = 0
+                for i in ids:
+                    s = self._reply_servo(i, now)
+                    if s is None:
+                        return          # a missing servo breaks the single shared packet
+                    with self.lock:
+                        slots.append((s.status_error(), i, s.read(addr, length)))
+                        rdt = max(rdt, s.get_item('return_delay_time'))
+                pkt = pk.p2_fast_sync_status(slots)
+                t = now + self.turnaround + 2e-6 * rdt + len(pkt) * self.byte_time
+                self._wait_until(t)
+                self._bus_free = t
+                os.write(self._master, pkt)
+                self.stats['replies'] += 1
+            return
+        if code == INST_BULK_READ:
+            t = now
+            for k in range(0, len(p) - 4, 5):
+                i = p[k]
+                addr, length = p[k + 1] | p[k + 2] << 8, p[k + 3] | p[k + 4] << 8
+                s = self._reply_servo(i, now)
+                if s is None:
+                    continue
+                with self.lock:
+                    pkt = self._status(s, 0, s.read(addr, length))
+                t = self._send(i, pkt, t, s)
+            return
+        targets = (sorted(self.servos) if inst.dxl_id == pk.BROADCAST_ID else [inst.dxl_id])
+        t = now
+        for i in targets:
+            s = self._reply_servo(i, now)
+            if s is None:
+                continue
+            reply = None
+            with self.lock:
+                srl = self._srl(s)
+                if code == INST_PING:
+                    fw = s.get_item('firmware_version')
+                    reply = self._status(s, 0, bytes(cv.le_bytes(s.get_item('model_number'), 2)
+                                                     + [fw]))
+                elif code == INST_READ and len(p) == 4:
+                    addr, length = p[0] | p[1] << 8, p[2] | p[3] << 8
+                    if srl >= 1:
+                        reply = self._status(s, 0, s.read(addr, length))
+                elif code == INST_WRITE and len(p) >= 2:
+                    err = s.write(p[0] | p[1] << 8, p[2:])
+                    if srl >= 2:
+                        reply = self._status(s, err)
+                elif code == INST_REBOOT:
+                    reply = self._status(s, 0)
+                    s.reboot(now, self.boot_time)
+                else:
+                    reply = self._status(s, ct.P2_ERR_INSTRUCTION)
+            if reply is not None and (inst.dxl_id != pk.BROADCAST_ID or code == INST_PING):
+                t = self._send(i, reply, t, s)
+
+    # P1 ------------------------------------------------------------------------------------
+    def _handle_p1(self, inst: pk.Instruction, now: float) -> None:
+        p = inst.params
+        code = inst.inst
+        if code == INST_SYNC_WRITE and len(p) >= 2:
+            addr, length = p[0], p[1]
+            with self.lock:
+                for k in range(2, len(p) - length, length + 1):
+                    s = self._reply_servo(p[k], now)
+                    if s is not None:
+                        s.write(addr, p[k + 1:k + 1 + length])
+            return
+        if code == INST_BULK_READ and len(p) >= 1:
+            t = now
+            for k in range(1, len(p) - 2, 3):
+                length, i, addr = p[k], p[k + 1], p[k + 2]
+                s = self._reply_servo(i, now)
+                if s is None:
+                    continue
+                with self.lock:
+                    pkt = self._status(s, 0, s.read(addr, length))
+                t = self._send(i, pkt, t, s)
+            return
+        if inst.dxl_id == pk.BROADCAST_ID:
+            with self.lock:
+                if code == INST_WRITE and len(p) >= 1:
+                    for s in self.servos.values():
+                        if s.present:
+                            s.write(p[0], p[1:])
+            return
+        s = self._reply_servo(inst.dxl_id, now)
+        if s is None:
+            return
+        reply = None
+        with self.lock:
+            srl = self._srl(s)
+            if code == INST_PING:
+                reply = self._status(s, 0)
+            elif code == INST_READ and len(p) == 2:
+                if srl >= 1:
+                    reply = self._status(s, 0, s.read(p[0], p[1]))
+            elif code == INST_WRITE and len(p) >= 1:
+                err = s.write(p[0], p[1:])
+                if srl >= 2:
+                    reply = self._status(s, err)
+            else:
+                reply = self._status(s, ct.P1_ERR_INSTRUCTION)
+        if reply is not None:
+            self._send(inst.dxl_id, reply, now, s)
+
+
+# --- command line ----------------------------------------------------------------------------
+_HELP = """commands:
+  show                      table summary per servo
+  drop ID [N]               drop the next N replies of ID
+  corrupt ID [N]            corrupt the next N replies of ID
+  hwerr ID [BITS]           raise a hardware error (default 32 = overload)
+  unplug / replug           adapter disappears / comes back (same symlink)
+  powercycle ID             servo power cycle (RAM defaults)
+  absent ID / present ID    servo stops / resumes answering
+  quit"""
+
+
+def _show(emu: MX64Emulator) -> str:
+    lines = []
+    for i in sorted(emu.servos):
+        th, om, amps = emu.motor_state(i)
+        s = emu.servos[i]
+        lines.append(f'ID {i}: torque={s.get_item("torque_enable")} theta={th:+.4f} rad '
+                     f'omega={om:+.4f} rad/s I={amps:+.4f} A err=0x{s.status_error():02x}')
+    return '\n'.join(lines)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description='MX-64 servo emulator on a pty')
+    ap.add_argument('--protocol', type=float, default=2.0, choices=[1.0, 2.0])
+    ap.add_argument('--ids', type=int, nargs='+', default=[1, 2, 3])
+    ap.add_argument('--baudrate', type=int, default=1_000_000)
+    ap.add_argument('--link', default=None, help='symlink to create for the pty slave')
+    ap.add_argument('--no-timing', action='store_true', help='reply at once (no wire time)')
+    ap.add_argument('--coarse-timing', action='store_true', help='sleep only, no spinning')
+    ap.add_argument('--turnaround-us', type=float, default=50.0)
+    ap.add_argument('--kt', type=float, default=1.463, help='torque constant N·m/A')
+    ap.add_argument('--inertia', type=float, default=0.02, help='kg·m^2')
+    ap.add_argument('--damping', type=float, default=0.5, help='N·m·s/rad')
+    ap.add_argument('--firmware', type=int, default=41)
+    ap.add_argument('--no-stdin', action='store_true', help='ignore stdin, run until killed')
+    args = ap.parse_args(argv)
+    emu = MX64Emulator(args.protocol, args.ids, args.baudrate, args.link,
+                       timing=not args.no_timing, precise_timing=not args.coarse_timing,
+                       turnaround=args.turnaround_us * 1e-6,
+                       motor=MotorModel(args.kt, args.inertia, args.damping),
+                       firmware=args.firmware)
+    emu.start()
+    print(f'MX-64 emulator (protocol {args.protocol}, IDs {args.ids}) on {emu.port}'
+          + (f' -> {args.link}' if args.link else ''), flush=True)
+    try:
+        if args.no_stdin:
+            while True:
+                time.sleep(1.0)
+        for line in sys.stdin:
+            words = line.split()
+            if not words:
+                continue
+            cmd, rest = words[0], [int(w, 0) for w in words[1:]]
+            try:
+                if cmd == 'quit':
+                    break
+                elif cmd == 'show':
+                    print(_show(emu))
+                elif cmd == 'drop':
+                    emu.drop_replies(rest[0], rest[1] if len(rest) > 1 else 1)
+                elif cmd == 'corrupt':
+                    emu.corrupt_replies(rest[0], rest[1] if len(rest) > 1 else 1)
+                elif cmd == 'hwerr':
+                    emu.raise_hardware_error(rest[0], rest[1] if len(rest) > 1 else 0x20)
+                elif cmd == 'unplug':
+                    emu.unplug()
+                elif cmd == 'replug':
+                    emu.replug()
+                    print(f'now on {emu.port}')
+                elif cmd == 'powercycle':
+                    emu.power_cycle(rest[0])
+                elif cmd in ('absent', 'present'):
+                    emu.set_present(rest[0], cmd == 'present')
+                else:
+                    print(_HELP)
+            except (IndexError, KeyError) as exc:
+                print(f'bad command: {exc!r}\n{_HELP}')
+            sys.stdout.flush()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
