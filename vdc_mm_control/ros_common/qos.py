@@ -3,7 +3,7 @@
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Publishers of sensor state (/joint_states, /odom): reliable so every consumer connects.
-STATE_PUB = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+STATE_PUB = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 
@@ -23,7 +23,7 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Monitoring topics (tracking error, estimates): reliable, a little history for recorders.
-MONITOR = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
+MONITOR = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
 

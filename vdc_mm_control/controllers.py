@@ -1,0 +1,106 @@
+"""
+Build the controller a configuration asks for: adaptive VDC or one of the baselines.
+
+Shared by the ``vdc_controller`` node, the offline simulations and the benchmarks so that every
+path builds the same controller from the same settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Optional, Sequence
+
+import numpy as np
+
+from vdc_mm_control.gains import DEFAULT_GAINS, SEED_GAINS, VdcGains
+from vdc_mm_control.model import RobotModel
+
+CONTROLLER_TYPES = ('vdc', 'pd', 'computed_torque')
+GAIN_SETS = {'default': DEFAULT_GAINS, 'seed': SEED_GAINS}
+
+
+@dataclass
+class ControllerConfig:
+    """
+    Everything that selects and tunes a controller (the node's parameters, minus ROS).
+
+    Empty sequences mean "take the value from ``gain_set``". ``parameter_bounds`` is the relative
+    half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]).
+    """
+
+    controller_type: str = 'vdc'
+    gain_set: str = 'default'
+    lam: Sequence[float] = ()
+    body_gain: Sequence[float] = ()
+    platform_gain: Sequence[float] = ()
+    actuator_gain: Sequence[float] = ()
+    adaptation_rate: Sequence[float] = ()
+    actuator_adaptation_rate: Sequence[float] = ()
+    adaptation_enabled: bool = True
+    parameter_bounds: float = 0.5
+    pd_kp: Sequence[float] = (20.0,)
+    pd_kd: Sequence[float] = (2.0,)
+    pd_gravity_compensation: bool = True
+    ct_kp: Sequence[float] = (100.0,)
+    ct_kd: Sequence[float] = (20.0,)
+    effort_limits: Optional[Sequence[float]] = field(default=None)
+
+    def vdc_gains(self) -> VdcGains:
+        """Return the VDC gains: the gain set with the explicitly given entries replaced."""
+        base = GAIN_SETS[self.gain_set]
+        changes = {}
+        for name, attr in (('lam', 'lam'), ('body_gain', 'body_gain'),
+                           ('platform_gain', 'platform_gain'),
+                           ('actuator_gain', 'actuator_gain'),
+                           ('adaptation_rate', 'adaptation_rate'),
+                           ('actuator_adaptation_rate', 'actuator_adaptation_rate')):
+            value = list(getattr(self, name))
+            if value:
+                changes[attr] = value[0] if len(value) == 1 else tuple(value)
+        return replace(base, **changes)
+
+
+def _per_joint(values: Sequence[float], n: int, name: str) -> np.ndarray:
+    arr = np.asarray(list(values), dtype=float)
+    if arr.size == 1:
+        return np.full(n, float(arr[0]))
+    if arr.size != n:
+        raise ValueError(f'{name}: expected 1 or {n} values, got {arr.size}')
+    return arr
+
+
+def build_controller(config: ControllerConfig, model: RobotModel,
+                     nominal: Optional[RobotModel] = None):
+    """
+    Return a controller with ``update(q, qd, q_d, qd_d, qdd_d, dt) -> tau``.
+
+    ``model`` gives the structure (joints, limits); ``nominal`` (default ``model``) is the
+    controller's belief about the robot's parameters, e.g. a ``model.perturbed(...)`` copy.
+    """
+    belief = nominal if nominal is not None else model
+    n = model.n_joints
+    limits = (np.asarray(config.effort_limits, dtype=float) if config.effort_limits is not None
+              else model.effort_limits)
+    if config.controller_type == 'vdc':
+        from vdc_mm_control.vdc import VdcController
+        gains = config.vdc_gains()
+        gains.resolve(model.n_wheels, len(model.arm_joints))  # raises GainError if invalid
+        return VdcController(belief, gains=gains, adaptation_enabled=config.adaptation_enabled,
+                             bounds=config.parameter_bounds, effort_limits=limits)
+    if config.controller_type == 'pd':
+        from vdc_mm_control.baselines import PdController
+        return PdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),
+                            kd=_per_joint(config.pd_kd, n, 'pd_kd'),
+                            gravity_compensation=config.pd_gravity_compensation)
+    if config.controller_type == 'computed_torque':
+        from vdc_mm_control.baselines import ComputedTorqueController
+        return ComputedTorqueController(belief, kp=_per_joint(config.ct_kp, n, 'ct_kp'),
+                                        kd=_per_joint(config.ct_kd, n, 'ct_kd'))
+    raise ValueError(f'controller_type must be one of {CONTROLLER_TYPES}, '
+                     f'got {config.controller_type!r}')
+
+
+def saturate(tau: np.ndarray, limits: np.ndarray) -> tuple:
+    """Clip torques to +-limits; return (clipped copy, whether any entry was clipped)."""
+    clipped = np.clip(tau, -limits, limits)
+    return clipped, bool(np.any(clipped != tau))

@@ -1,0 +1,94 @@
+"""
+An in-process rosbag2 recorder: raw (CDR) subscriptions written to MCAP with ``rosbags``.
+
+The bag is rosbag2 version 9 (Jazzy) with MCAP storage, readable by a stock ``ros2 bag info``.
+Messages are stored as received, without deserialisation; the timestamp is the receive time on
+the recorder's clock (simulated time when ``use_sim_time`` is set).
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Dict, List, Sequence, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+#: Every topic of the contract with its type; latched topics are recorded transient-local.
+CONTRACT_TOPICS: Tuple[Tuple[str, type, bool], ...] = (
+    ('/joint_states', JointState, False),
+    ('/wheel_base_controller/commands', Float64MultiArray, False),
+    ('/arm_controller/commands', Float64MultiArray, False),
+    ('/vdc_controller/joint_trajectory', JointTrajectory, True),
+    ('/trajectory_node/path', Path, False),
+    ('/trajectory_node/desired_path', Path, True),
+    ('/odom', Odometry, False),
+    ('/ground_truth/odom', Odometry, False),
+    ('/clock', Clock, False),
+    ('/vdc_controller/commanded_efforts', JointState, False),
+    ('/vdc_controller/tracking_error', JointState, False),
+    ('/vdc_controller/end_effector/desired', PointStamped, False),
+    ('/vdc_controller/end_effector/actual', PointStamped, False),
+    ('/vdc_controller/parameter_estimates', Float64MultiArray, False),
+    ('/emergency_stop', Bool, True),
+    ('/diagnostics', DiagnosticArray, False),
+)
+
+
+def type_name(msg_type: type) -> str:
+    """Return the ROS 2 type name, e.g. ``sensor_msgs/msg/JointState``."""
+    module = msg_type.__module__.split('.')[0]
+    return f'{module}/msg/{msg_type.__name__}'
+
+
+class BagRecorder:
+    """Records topics of ``node`` into a rosbag2 (MCAP) folder at ``path`` until ``close()``."""
+
+    def __init__(self, node: Node, path: str,
+                 topics: Sequence[Tuple[str, type, bool]] = CONTRACT_TOPICS) -> None:
+        self._node = node
+        self._lock = threading.Lock()
+        self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._closed = False
+        store = get_typestore(Stores.ROS2_JAZZY)
+        self.counts: Dict[str, int] = {}
+        self._subs: List = []
+        for topic, msg_type, latched in topics:
+            conn = self._writer.add_connection(topic, type_name(msg_type), typestore=store)
+            self.counts[topic] = 0
+            qos = QoSProfile(depth=1000 if not latched else 10,
+                             history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                         else DurabilityPolicy.VOLATILE))
+            self._subs.append(node.create_subscription(
+                msg_type, topic, self._callback(topic, conn), qos, raw=True))
+
+    def _callback(self, topic: str, conn):
+        def write(data: bytes) -> None:
+            t = self._node.get_clock().now().nanoseconds
+            with self._lock:
+                if not self._closed:
+                    self._writer.write(conn, t, bytes(data))
+                    self.counts[topic] += 1
+        return write
+
+    def close(self) -> None:
+        """Stop recording and finish the bag (metadata.yaml)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            for sub in self._subs:
+                self._node.destroy_subscription(sub)
+            self._writer.close()
