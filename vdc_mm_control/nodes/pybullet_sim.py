@@ -1,0 +1,378 @@
+"""
+The ``pybullet_sim`` node: the simulated robot, with the topics of both hardware drivers.
+
+Publishes, per state (one stamp, the simulated time t): ``/clock``, ``/odom`` (wheel-encoder
+odometry), ``/ground_truth/odom``, then ``/joint_states`` last (all joints, position, velocity
+and effort = the applied, clamped command). Subscribes ``/wheel_base_controller/commands`` and
+``/arm_controller/commands`` (Float64MultiArray in the order of ``wheel_joints``/``arm_joints``)
+and the latched ``/emergency_stop``.
+
+``lockstep: true``: after publishing the state at t, wait for one new valid message on each
+command topic, apply them for one control period, publish the state at t + period. Without a
+complete pair within ``lockstep_timeout`` wall seconds, the same state is published again with
+the same stamp and time does not advance. ``lockstep: false``: a steady-clock timer steps at real
+time; commands older than ``command_timeout`` give zero effort. docs/simulation.md has details.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Dict, List, Optional
+
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+
+from vdc_mm_control.resources import default_urdf
+from vdc_mm_control.ros_common import diagnostics as diag
+from vdc_mm_control.ros_common import qos
+from vdc_mm_control.ros_common.errors import MessageError, ParameterError
+from vdc_mm_control.ros_common.messages import make_odometry, parse_command, sec_to_stamp
+from vdc_mm_control.ros_common.node_main import main_for
+from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec
+from vdc_mm_control.sim import sensors
+from vdc_mm_control.sim.pybullet_robot import PybulletRobot, SimConfig, SimState
+
+_S = Parameter.Type.STRING_ARRAY
+_D = Parameter.Type.DOUBLE_ARRAY
+
+WHEELS = ['wheel_right_joint', 'wheel_left_joint']
+ARM = ['arm_joint_1', 'arm_joint_2', 'arm_joint_3']
+
+
+def _file_exists(path: str) -> Optional[str]:
+    if path and not os.path.isfile(path):
+        return f'no such file: {path!r}'
+    return None
+
+
+SPECS = (
+    ParamSpec('robot_description_file', '', 'URDF path (empty: the package URDF)',
+              read_only=True, check=_file_exists),
+    ParamSpec('wheel_joints', WHEELS, 'wheel joints (right, left); [] for a fixed base',
+              type=_S, read_only=True),
+    ParamSpec('arm_joints', ARM, 'arm joints in chain order', read_only=True, min_length=1),
+    ParamSpec('joints', [], 'the joints the sim owns ([] = wheel_joints + arm_joints)', type=_S,
+              read_only=True),
+    ParamSpec('physics_rate', 1000.0, 'physics steps per simulated second [Hz]', min=50.0,
+              max=20000.0, read_only=True),
+    ParamSpec('control_period', 0.015, 'commands are held this long [s]; a whole number of '
+              'physics steps', min=1e-4, max=1.0, read_only=True),
+    ParamSpec('lockstep', True, 'advance only when the commands for the current state arrived',
+              read_only=True),
+    ParamSpec('lockstep_timeout', 0.25, 'lockstep: republish the same state after this many '
+              'wall seconds without a complete command pair [s]', min=0.005, max=60.0),
+    ParamSpec('command_timeout', 0.5, 'real time: commands older than this give zero effort '
+              '[s, wall]', min=0.001, max=60.0),
+    ParamSpec('gui', False, 'open the pybullet window', read_only=True),
+    ParamSpec('fixed_base', False, 'weld the base to the world (arm-only studies)',
+              read_only=True),
+    ParamSpec('payload_mass', 0.0, 'unmodelled mass rigidly fixed at payload_link [kg]',
+              min=0.0, max=20.0, read_only=True),
+    ParamSpec('payload_link', 'ee_link', 'link that carries the payload', read_only=True),
+    ParamSpec('initial_joint_positions', [], 'initial joint angles, wheels first [rad] '
+              '([] = zeros)', type=_D, read_only=True),
+    ParamSpec('initial_base_pose', [0.0, 0.0, 0.0], 'initial base_link [x, y, yaw] in the world '
+              '(= odom) frame [m, m, rad]', length=3, read_only=True),
+    ParamSpec('wheel_friction', 1.0, 'wheel-ground friction coefficient', min=0.0, max=10.0,
+              read_only=True),
+    ParamSpec('caster_friction', 0.01, 'caster-ground friction coefficient', min=0.0,
+              max=10.0, read_only=True),
+    ParamSpec('caster_links', ['caster_link'], 'links that are passive low-friction casters',
+              type=_S, read_only=True),
+    ParamSpec('wheel_contact', 'sphere', 'wheel collision shape in pybullet (see docs)',
+              choices=('sphere', 'cylinder'), read_only=True),
+    ParamSpec('joint_friction', True, 'apply the URDF <dynamics friction> (Coulomb)',
+              read_only=True),
+    ParamSpec('joint_damping', True, 'apply the URDF <dynamics damping>', read_only=True),
+    ParamSpec('sensor_quantization', True, 'quantise encoders (12,000/turn) and MX-64 '
+              'position (4096/turn) and velocity (0.229 rpm)', read_only=True),
+    ParamSpec('wheel_encoder_cpr', sensors.WHEEL_ENCODER_CPR, 'wheel encoder counts per wheel '
+              'turn', min=1, read_only=True),
+    ParamSpec('arm_position_cpr', sensors.MX64_POSITION_CPR, 'servo position counts per turn',
+              min=1, read_only=True),
+    ParamSpec('arm_velocity_unit_rpm', sensors.MX64_VELOCITY_UNIT_RPM, 'servo velocity unit '
+              '[rpm]', min=1e-6, read_only=True),
+    ParamSpec('encoder_velocity_window', 0.01, 'wheel velocity = counts over this window [s]',
+              min=1e-4, max=1.0, read_only=True),
+    ParamSpec('sensor_noise', False, 'add Gaussian noise to joint positions and velocities',
+              read_only=True),
+    ParamSpec('position_noise_std', 0.0, 'position noise std [rad] (sensor_noise)', min=0.0,
+              read_only=True),
+    ParamSpec('velocity_noise_std', 0.0, 'velocity noise std [rad/s] (sensor_noise)', min=0.0,
+              read_only=True),
+    ParamSpec('noise_seed', 0, 'seed of the sensor noise', min=0, read_only=True),
+    ParamSpec('publish_clock', True, 'publish /clock (sim time source)', read_only=True),
+    ParamSpec('odom_frame', 'odom', 'frame of /odom', read_only=True),
+    ParamSpec('world_frame', 'world', 'frame of /ground_truth/odom (coincides with odom at '
+              'start)', read_only=True),
+    ParamSpec('base_frame', 'base_link', 'child frame of both odometries', read_only=True),
+)
+
+
+def _cross_check(v: dict):
+    joints = list(v['wheel_joints']) + list(v['arm_joints'])
+    if len(v['wheel_joints']) not in (0, 2):
+        return 'wheel_joints', f"must name 0 or 2 joints (right, left), got {v['wheel_joints']}"
+    if len(set(joints)) != len(joints):
+        return 'arm_joints', f'joint names must be unique, got {joints}'
+    if v['joints'] and sorted(v['joints']) != sorted(joints):
+        return 'joints', f'must be wheel_joints + arm_joints ({joints}) or [], got {v["joints"]}'
+    q0 = v['initial_joint_positions']
+    if q0 and len(q0) != len(joints):
+        return ('initial_joint_positions',
+                f'must have one value per joint, wheels first ({len(joints)}), got {len(q0)}')
+    steps = v['control_period'] * v['physics_rate']
+    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+        return 'control_period', ('must be a whole number of physics steps of '
+                                  f"{1.0 / v['physics_rate']} s, got {v['control_period']}")
+    return None
+
+
+def _param_of_error(message: str, values: dict) -> str:
+    """Name the parameter a PybulletRobot ValueError is about (for the start-up error)."""
+    for key, name in (('initial', 'initial_joint_positions'), ('caster', 'caster_links'),
+                      ('payload', 'payload_link'), ('control_period', 'control_period'),
+                      ('wheel', 'wheel_joints')):
+        if key in message:
+            return name
+    if 'not in the URDF' in message:
+        return 'wheel_joints' if any(j in message for j in values['wheel_joints']) \
+            else 'arm_joints'
+    return 'robot_description_file'
+
+
+class PybulletSim(Node):
+    """The simulated robot node (thin: physics and sensors live in vdc_mm_control.sim)."""
+
+    def __init__(self) -> None:
+        super().__init__('pybullet_sim')
+        if self.get_parameter('use_sim_time').value:
+            # The sim is the time source: it would only receive its own /clock.
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
+            self.get_logger().info('use_sim_time ignored: pybullet_sim publishes /clock')
+        self.params = ParameterSet(self, SPECS, cross_check=_cross_check)
+        v = self.params.values
+        self.wheel_joints: List[str] = list(v['wheel_joints'])
+        self.arm_joints: List[str] = list(v['arm_joints'])
+        self.lockstep: bool = v['lockstep']
+        config = SimConfig(
+            urdf_path=v['robot_description_file'] or default_urdf(),
+            wheel_joints=self.wheel_joints, arm_joints=self.arm_joints,
+            physics_rate=v['physics_rate'], control_period=v['control_period'],
+            initial_joint_positions=v['initial_joint_positions'] or None,
+            initial_base_pose=v['initial_base_pose'], payload_mass=v['payload_mass'],
+            payload_link=v['payload_link'], caster_links=v['caster_links'], gui=v['gui'],
+            fixed_base=v['fixed_base'], wheel_friction=v['wheel_friction'],
+            caster_friction=v['caster_friction'], wheel_contact=v['wheel_contact'],
+            joint_friction=v['joint_friction'], joint_damping=v['joint_damping'],
+            quantize_sensors=v['sensor_quantization'],
+            wheel_encoder_cpr=v['wheel_encoder_cpr'], arm_position_cpr=v['arm_position_cpr'],
+            arm_velocity_unit_rpm=v['arm_velocity_unit_rpm'],
+            encoder_velocity_window=v['encoder_velocity_window'],
+            position_noise_std=v['position_noise_std'] if v['sensor_noise'] else 0.0,
+            velocity_noise_std=v['velocity_noise_std'] if v['sensor_noise'] else 0.0,
+            noise_seed=v['noise_seed'])
+        try:
+            self.robot = PybulletRobot(config)
+        except ValueError as exc:
+            raise ParameterError(_param_of_error(str(exc), v), str(exc)) from exc
+        self.names = self.robot.names
+        self.nw = len(self.wheel_joints)
+        self._frames = (v['odom_frame'], v['world_frame'], v['base_frame'])
+
+        self.pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+                          if v['publish_clock'] else None)
+        self.pub_odom = self.create_publisher(Odometry, '/odom', qos.STATE_PUB)
+        self.pub_truth = self.create_publisher(Odometry, '/ground_truth/odom', qos.STATE_PUB)
+        self.pub_joints = self.create_publisher(JointState, '/joint_states', qos.STATE_PUB)
+
+        # Latest valid command per group: (efforts, wall receive time); in lockstep only those
+        # received since the first publication of the current state count.
+        self._cmd: Dict[str, Optional[np.ndarray]] = {'wheel': None, 'arm': None}
+        self._cmd_wall: Dict[str, float] = {'wheel': -math.inf, 'arm': -math.inf}
+        self._sizes = {'wheel': self.nw, 'arm': len(self.arm_joints)}
+        self.rejects = {'wheel': diag.RejectLog(self, '/wheel_base_controller/commands'),
+                        'arm': diag.RejectLog(self, '/arm_controller/commands')}
+        self.estop = False
+        self.republished = 0
+        self.steps = 0
+        self.stale_steps = 0
+        self.extra_commands = 0
+        self._wall_start = time.monotonic()
+        self._last_pub_wall = -math.inf
+        if self.nw:
+            self.create_subscription(Float64MultiArray, '/wheel_base_controller/commands',
+                                     lambda m: self._on_command('wheel', m), qos.COMMAND)
+        self.create_subscription(Float64MultiArray, '/arm_controller/commands',
+                                 lambda m: self._on_command('arm', m), qos.COMMAND)
+        self.create_subscription(Bool, '/emergency_stop', self._on_estop, qos.LATCHED)
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.lockstep:
+            period = min(max(v['lockstep_timeout'] / 4.0, 0.005), 0.25)
+            self.timer = self.create_timer(period, self._watchdog, clock=steady)
+        else:
+            self.timer = self.create_timer(self.robot.control_period, self._realtime_step,
+                                           clock=steady)
+        self.diagnostics = diag.Diagnostics(self, hardware_id='pybullet')
+        self.diagnostics.add_task('simulation', self._diag_sim)
+        self.diagnostics.add_task('commands', self._diag_commands)
+        self._publish(self.robot.state())
+        self.get_logger().info(
+            f"pybullet_sim ready: {len(self.names)} joints, physics {v['physics_rate']:g} Hz, "
+            f'control period {self.robot.control_period:g} s, '
+            f"{'lockstep' if self.lockstep else 'real time'}, payload {v['payload_mass']:g} kg")
+
+    # ------------------------------------------------------------------ inputs
+    def _on_command(self, group: str, msg: Float64MultiArray) -> None:
+        try:
+            efforts = parse_command(msg, self._sizes[group])
+        except MessageError as exc:
+            self.rejects[group].reject(str(exc))
+            return
+        if self.lockstep and self._cmd[group] is not None:
+            self.extra_commands += 1
+        self._cmd[group] = efforts
+        self._cmd_wall[group] = time.monotonic()
+        if self.lockstep and all(c is not None for g, c in self._cmd.items()
+                                 if self._sizes[g] > 0):
+            self._advance(self._efforts())
+
+    def _on_estop(self, msg: Bool) -> None:
+        if bool(msg.data) != self.estop:
+            self.estop = bool(msg.data)
+            if self.estop:
+                self.get_logger().warn('emergency stop ENGAGED: zero effort')
+            else:
+                self.get_logger().info('emergency stop released')
+
+    # ------------------------------------------------------------------ stepping
+    def _efforts(self) -> np.ndarray:
+        out = np.zeros(len(self.names))
+        if self.estop:
+            return out
+        if self.nw and self._cmd['wheel'] is not None:
+            out[:self.nw] = self._cmd['wheel']
+        if self._cmd['arm'] is not None:
+            out[self.nw:] = self._cmd['arm']
+        return out
+
+    def _advance(self, efforts: np.ndarray) -> None:
+        state = self.robot.step(efforts)
+        self.steps += 1
+        if self.lockstep:
+            self._cmd['wheel'] = None
+            self._cmd['arm'] = None
+        self._publish(state)
+
+    def _watchdog(self) -> None:
+        if time.monotonic() - self._last_pub_wall >= self.params['lockstep_timeout']:
+            self.republished += 1
+            self._publish(self.robot.state())
+
+    def _realtime_step(self) -> None:
+        now = time.monotonic()
+        timeout = self.params['command_timeout']
+        stale = False
+        for group in ('wheel', 'arm'):
+            if self._sizes[group] and now - self._cmd_wall[group] > timeout:
+                self._cmd[group] = None
+                stale = True
+        if stale:
+            self.stale_steps += 1
+        self._advance(self._efforts())
+
+    # ------------------------------------------------------------------ outputs
+    def _publish(self, s: SimState) -> None:
+        stamp = sec_to_stamp(s.time)
+        odom_frame, world_frame, base_frame = self._frames
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        x, y, yaw, v, w = s.odom
+        self.pub_odom.publish(make_odometry(stamp, x, y, yaw, v, w, frame_id=odom_frame,
+                                            child_frame_id=base_frame))
+        self.pub_truth.publish(self._truth_msg(s, stamp, world_frame, base_frame))
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = self.names
+        msg.position = s.position.tolist()
+        msg.velocity = s.velocity.tolist()
+        msg.effort = s.effort.tolist()
+        self.pub_joints.publish(msg)
+        self._last_pub_wall = time.monotonic()
+
+    @staticmethod
+    def _truth_msg(s: SimState, stamp, frame: str, child: str) -> Odometry:
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = frame
+        msg.child_frame_id = child
+        p = msg.pose.pose.position
+        p.x, p.y, p.z = (float(c) for c in s.base_position)
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = (float(c) for c in s.base_orientation)
+        lin = msg.twist.twist.linear
+        lin.x, lin.y, lin.z = (float(c) for c in s.base_linear_velocity)
+        ang = msg.twist.twist.angular
+        ang.x, ang.y, ang.z = (float(c) for c in s.base_angular_velocity)
+        return msg
+
+    # ------------------------------------------------------------------ diagnostics
+    def _diag_sim(self):
+        wall = max(time.monotonic() - self._wall_start, 1e-9)
+        t = self.robot.time
+        level = diag.OK
+        if self.estop:
+            level, message = diag.WARN, 'emergency stop: zero effort'
+        elif self.lockstep:
+            waiting = [g for g, c in self._cmd.items() if self._sizes[g] and c is None]
+            message = f'lockstep, t = {t:.3f} s'
+            if waiting and time.monotonic() - self._last_pub_wall >= \
+                    self.params['lockstep_timeout']:
+                message += ', waiting for ' + ' and '.join(waiting) + ' commands'
+        else:
+            message = f'real time, t = {t:.3f} s'
+            if self.stale_steps:
+                level = diag.WARN
+                message += f', {self.stale_steps} steps with stale commands (zero effort)'
+        values = {'sim_time': t, 'control_steps': self.steps,
+                  'control_steps_per_s': self.steps / wall, 'real_time_factor': t / wall,
+                  'lockstep': self.lockstep, 'republished_states': self.republished,
+                  'extra_commands': self.extra_commands, 'stale_steps': self.stale_steps,
+                  'emergency_stop': self.estop}
+        for name, count in zip(self.names, self.robot.clamp_counts):
+            values[f'{name} clamped'] = int(count)
+        if self.robot.clamp_counts.any() and level == diag.OK:
+            level = diag.WARN
+            message += ', efforts clamped to the URDF limits'
+        return level, message, values
+
+    def _diag_commands(self):
+        values: Dict[str, object] = {}
+        level = diag.OK
+        for log in self.rejects.values():
+            values.update(log.values())
+            if log.count:
+                level = diag.WARN
+        total = sum(log.count for log in self.rejects.values())
+        message = f'{total} commands rejected' if total else 'commands OK'
+        return level, message, values
+
+    def shutdown_safely(self) -> None:
+        """Stop stepping and close the physics client."""
+        self.timer.cancel()
+        self.robot.close()
+
+
+main = main_for(PybulletSim)
+
+if __name__ == '__main__':
+    main()
