@@ -18,11 +18,11 @@ vdc_controller:
     actuator_adaptation_rate: []      # rho of [J_m, f_v, f_c, f_0]: 1 or 4 values
     adaptation_enabled: true
     parameter_bounds: 0.5             # estimates stay within nominal x [0.5, 1.5]
-    pd_kp: [20.0]
-    pd_kd: [2.0]
+    pd_kp: []                         # [] = w^2 M_ii (w = 10 rad/s, nominal inertia)
+    pd_kd: []                         # [] = 2 w M_ii
     pd_gravity_compensation: true
-    ct_kp: [100.0]
-    ct_kd: [20.0]
+    ct_kp: []                         # [] = 100 (w^2)
+    ct_kd: []                         # [] = 20 (2 w)
     effort_limits: []                 # [] = the URDF's <limit effort>
     input_timeout: 0.1                # s
     model_error_scale: 0.0

@@ -24,7 +24,9 @@ class ControllerConfig:
     """
     Everything that selects and tunes a controller (the node's parameters, minus ROS).
 
-    Empty sequences mean "take the value from ``gain_set``". ``parameter_bounds`` is the relative
+    Empty sequences mean "take the value from ``gain_set``" (VDC) or the baseline's own default
+    (PD: Kp = w^2 M_ii, Kd = 2 w M_ii; computed torque: Kp = w^2, Kd = 2 w; w = 10 rad/s; see
+    :mod:`vdc_mm_control.baselines`). ``parameter_bounds`` is the relative
     half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]).
     """
 
@@ -38,11 +40,11 @@ class ControllerConfig:
     actuator_adaptation_rate: Sequence[float] = ()
     adaptation_enabled: bool = True
     parameter_bounds: float = 0.5
-    pd_kp: Sequence[float] = (20.0,)
-    pd_kd: Sequence[float] = (2.0,)
+    pd_kp: Sequence[float] = ()
+    pd_kd: Sequence[float] = ()
     pd_gravity_compensation: bool = True
-    ct_kp: Sequence[float] = (100.0,)
-    ct_kd: Sequence[float] = (20.0,)
+    ct_kp: Sequence[float] = ()
+    ct_kd: Sequence[float] = ()
     effort_limits: Optional[Sequence[float]] = field(default=None)
 
     def vdc_gains(self) -> VdcGains:
@@ -60,8 +62,10 @@ class ControllerConfig:
         return replace(base, **changes)
 
 
-def _per_joint(values: Sequence[float], n: int, name: str) -> np.ndarray:
+def _per_joint(values: Sequence[float], n: int, name: str) -> Optional[np.ndarray]:
     arr = np.asarray(list(values), dtype=float)
+    if arr.size == 0:
+        return None  # the baseline's own default
     if arr.size == 1:
         return np.full(n, float(arr[0]))
     if arr.size != n:
@@ -84,12 +88,11 @@ def build_controller(config: ControllerConfig, model: RobotModel,
     if config.controller_type == 'vdc':
         from vdc_mm_control.vdc import VdcController
         gains = config.vdc_gains()
-        gains.resolve(model.n_wheels, len(model.arm_joints))  # raises GainError if invalid
         return VdcController(belief, gains=gains, adaptation_enabled=config.adaptation_enabled,
                              bounds=config.parameter_bounds, effort_limits=limits)
     if config.controller_type == 'pd':
-        from vdc_mm_control.baselines import PdController
-        return PdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),
+        from vdc_mm_control.baselines import JointPdController
+        return JointPdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),
                             kd=_per_joint(config.pd_kd, n, 'pd_kd'),
                             gravity_compensation=config.pd_gravity_compensation)
     if config.controller_type == 'computed_torque':

@@ -84,11 +84,15 @@ SPECS = (
     ParamSpec('adaptation_enabled', True, 'adapt the parameter estimates'),
     ParamSpec('parameter_bounds', 0.5, 'relative half-width of the estimate bounds',
               min=0.01, max=0.99, read_only=True),
-    ParamSpec('pd_kp', [20.0], 'pd: stiffness [N m/rad], 1 or one per joint', min=0.0),
-    ParamSpec('pd_kd', [2.0], 'pd: damping [N m s/rad], 1 or one per joint', min=0.0),
+    ParamSpec('pd_kp', [], 'pd: stiffness [N m/rad], 1 or one per joint; [] = w^2 M_ii',
+              type=_D, min=0.0),
+    ParamSpec('pd_kd', [], 'pd: damping [N m s/rad], 1 or one per joint; [] = 2 w M_ii',
+              type=_D, min=0.0),
     ParamSpec('pd_gravity_compensation', True, 'pd: add the nominal gravity torque'),
-    ParamSpec('ct_kp', [100.0], 'computed_torque: Kp [1/s^2], 1 or one per joint', min=0.0),
-    ParamSpec('ct_kd', [20.0], 'computed_torque: Kd [1/s], 1 or one per joint', min=0.0),
+    ParamSpec('ct_kp', [], 'computed_torque: Kp [1/s^2], 1 or one per joint; [] = 100',
+              type=_D, min=0.0),
+    ParamSpec('ct_kd', [], 'computed_torque: Kd [1/s], 1 or one per joint; [] = 20', type=_D,
+              min=0.0),
     ParamSpec('effort_limits', [], 'saturation per joint [N m]; [] = URDF limits', type=_D,
               min=0.0),
     ParamSpec('input_timeout', 0.1, 'states older than this [s] give zero effort', min=1e-3,
@@ -109,8 +113,8 @@ def _lengths_ok(values: dict, n: int) -> Optional[tuple]:
     for name, allowed in (('lambda', (0, n)), ('body_gain', (0, 1, 6)),
                           ('platform_gain', (0, 1, 6)), ('actuator_gain', (0, 1, n)),
                           ('adaptation_rate', (0, 1, 13)),
-                          ('actuator_adaptation_rate', (0, 1, 4)), ('pd_kp', (1, n)),
-                          ('pd_kd', (1, n)), ('ct_kp', (1, n)), ('ct_kd', (1, n)),
+                          ('actuator_adaptation_rate', (0, 1, 4)), ('pd_kp', (0, 1, n)),
+                          ('pd_kd', (0, 1, n)), ('ct_kp', (0, 1, n)), ('ct_kd', (0, 1, n)),
                           ('effort_limits', (0, n))):
         if len(values[name]) not in allowed:
             return name, f'must have {" or ".join(map(str, allowed))} values ' \
@@ -279,8 +283,10 @@ class VdcControllerNode(Node):
     def _on_estop(self, msg: Bool) -> None:
         if bool(msg.data) != self.estop:
             self.estop = bool(msg.data)
-            level = self.get_logger().warn if self.estop else self.get_logger().info
-            level(f"emergency stop {'engaged: zero effort' if self.estop else 'released'}")
+            if self.estop:
+                self.get_logger().warn('emergency stop engaged: zero effort')
+            else:
+                self.get_logger().info('emergency stop released')
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:

@@ -1,0 +1,203 @@
+"""The vdc_controller node as a real process over DDS: start-up checks, control, bad input, safety."""
+
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray
+from node_process import NodeProcess
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter as ParamMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from vdc_mm_control.baselines import reduced_dynamics
+from vdc_mm_control.model import RobotModel
+from vdc_mm_control.resources import default_urdf
+from vdc_mm_control.ros_common import qos
+from vdc_mm_control.ros_common.messages import make_joint_state, sec_to_stamp
+
+NAMES = ['wheel_right_joint', 'wheel_left_joint', 'arm_joint_1', 'arm_joint_2', 'arm_joint_3']
+Q0 = np.array([0.3, -0.2, -0.14, -0.04, 1.8])
+
+
+@pytest.mark.parametrize('params, name', [
+    ({'controller_type': 'bogus'}, 'controller_type'),
+    ({'lambda': [1.0, 2.0]}, 'lambda'),
+    ({'control_rate': -5.0}, 'control_rate'),
+    ({'body_gain': [1.0, 2.0]}, 'body_gain'),
+    ({'arm_joints': ['arm_joint_1', 'no_such_joint']}, 'no_such_joint'),
+])
+def test_bad_parameters_exit_nonzero_naming_them(params, name):
+    with NodeProcess('vdc_controller', params=params) as proc:
+        rc = proc.wait(timeout=30)
+    assert rc == 2, proc.output
+    assert name in proc.output
+
+
+def hold_trajectory(q, names=NAMES, duration=5.0):
+    """Return a trajectory that holds ``q`` (stamp 0: start now)."""
+    msg = JointTrajectory()
+    msg.joint_names = list(names)
+    for t in (0.0, duration):
+        pt = JointTrajectoryPoint()
+        pt.positions = [float(v) for v in q]
+        pt.velocities = [0.0] * len(q)
+        pt.accelerations = [0.0] * len(q)
+        pt.time_from_start = Duration(sec=int(t), nanosec=0)
+        msg.points.append(pt)
+    return msg
+
+
+def gravity_torque(q):
+    """Return the oracle: Pinocchio's gravity torque reduced through the wheel kinematics."""
+    model = RobotModel.from_urdf(default_urdf(), base='differential_drive',
+                                 wheel_joints=NAMES[:2], arm_joints=NAMES[2:])
+    _, h = reduced_dynamics(model, model.pin_model.createData(), np.asarray(q), np.zeros(5))
+    return h, model.effort_limits
+
+
+class Harness:
+    """Publishes states/trajectories to the controller and collects its commands."""
+
+    def __init__(self, probe):
+        self.probe = probe
+        self.wheel = probe.subscribe(Float64MultiArray, '/wheel_base_controller/commands',
+                                     qos.COMMAND)
+        self.arm = probe.subscribe(Float64MultiArray, '/arm_controller/commands', qos.COMMAND)
+        self.diag = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.js = probe.publisher(JointState, '/joint_states', qos.STATE_PUB)
+        self.traj = probe.publisher(JointTrajectory, '/vdc_controller/joint_trajectory',
+                                    qos.LATCHED)
+        self.estop = probe.publisher(Bool, '/emergency_stop', qos.LATCHED)
+
+    def state(self, t, q=Q0, qd=None, names=NAMES):
+        qd = np.zeros(len(q)) if qd is None else qd
+        self.js.publish(make_joint_state(names, q, qd, np.zeros(len(q)), sec_to_stamp(t)))
+
+    def step(self, t, q=Q0, timeout=5.0):
+        """Publish a state and wait for the command pair it produces; return the 5 efforts."""
+        n, m = len(self.arm), len(self.wheel)
+        self.state(t, q)
+        assert self.probe.spin_until(lambda: len(self.arm) > n and len(self.wheel) > m,
+                                     timeout), f'no command for the state at t = {t}'
+        return np.array(list(self.wheel[-1].data) + list(self.arm[-1].data))
+
+    def diag_value(self, key):
+        for msg in reversed(self.diag):
+            for st in msg.status:
+                for kv in st.values:
+                    if kv.key == key:
+                        return kv.value
+        return None
+
+
+def call(probe, srv_type, name, request, timeout=10.0):
+    client = probe.node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=timeout)
+    future = client.call_async(request)
+    assert probe.spin_until(future.done, timeout)
+    return future.result()
+
+
+def test_on_state_control_safety_and_bad_input(ros_node):
+    params = {'control_mode': 'on_state', 'control_rate': 100.0}
+    with NodeProcess('vdc_controller', params=params) as proc:
+        h = Harness(ros_node)
+        assert ros_node.wait_for_subscribers(h.js, 1, timeout=20), proc.output
+        # Without a trajectory nothing is published in on_state mode (lockstep determinism).
+        h.state(0.01)
+        ros_node.spin_for(0.5)
+        assert not h.arm and not h.wheel
+        h.traj.publish(hold_trajectory(Q0))
+        ros_node.spin_for(0.5)
+
+        # Desired = measured at rest: the VDC torque is the gravity torque (Pinocchio oracle).
+        tau = h.step(0.02)
+        g, limits = gravity_torque(Q0)
+        assert np.allclose(tau, np.clip(g, -limits, limits), atol=1e-9), (tau, g)
+        # The same stamp again (a republished lockstep state) gives no second command.
+        n = len(h.arm)
+        h.state(0.02)
+        ros_node.spin_for(0.4)
+        assert len(h.arm) == n
+
+        # A far target saturates at the URDF effort limits, never beyond.
+        tau = h.step(0.03, q=Q0 + np.array([50.0, -50.0, 0, 2.5, -2.5]))
+        assert np.all(np.abs(tau) <= limits + 1e-12) and np.any(np.abs(tau) == limits)
+
+        # Malformed states are rejected (and counted), never used.
+        n = len(h.arm)
+        bad = make_joint_state(NAMES, Q0, np.zeros(5), np.zeros(5), sec_to_stamp(0.04))
+        bad.position[3] = float('nan')
+        h.js.publish(bad)
+        short = make_joint_state(NAMES, Q0, np.zeros(4), np.zeros(5), sec_to_stamp(0.05))
+        h.js.publish(short)
+        ros_node.spin_for(0.5)
+        assert len(h.arm) == n
+
+        # A trajectory with unknown joint names is rejected; the old one stays active.
+        h.traj.publish(hold_trajectory(Q0, names=NAMES[:4] + ['bogus']))
+        ros_node.spin_for(0.3)
+        tau = h.step(0.06)
+        assert np.allclose(tau, np.clip(g, -limits, limits), atol=1e-9)
+
+        # Emergency stop -> zero effort; release -> control again.
+        h.estop.publish(Bool(data=True))
+        ros_node.spin_for(0.3)
+        assert np.all(h.step(0.07) == 0.0)
+        h.estop.publish(Bool(data=False))
+        ros_node.spin_for(0.3)
+        assert np.allclose(h.step(0.08), np.clip(g, -limits, limits), atol=1e-9), proc.output
+
+        # ~/enable false -> zero effort.
+        res = call(ros_node, SetBool, '/vdc_controller/enable', SetBool.Request(data=False))
+        assert res.success
+        assert np.all(h.step(0.09) == 0.0)
+        call(ros_node, SetBool, '/vdc_controller/enable', SetBool.Request(data=True))
+        res = call(ros_node, Trigger, '/vdc_controller/reset_adaptation', Trigger.Request())
+        assert res.success
+
+        # A live change to an invalid value is refused with the reason; a valid one applies.
+        req = SetParameters.Request()
+        req.parameters = [ParamMsg(name='lambda', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0, 2.0]))]
+        res = call(ros_node, SetParameters, '/vdc_controller/set_parameters', req)
+        assert not res.results[0].successful and 'lambda' in res.results[0].reason
+        req.parameters = [ParamMsg(name='effort_limits', value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.1] * 5))]
+        res = call(ros_node, SetParameters, '/vdc_controller/set_parameters', req)
+        assert res.results[0].successful
+        tau = h.step(0.10, q=Q0 + np.array([0, 0, 0, 2.5, -2.5]))
+        assert np.all(np.abs(tau) <= 0.1 + 1e-12)
+
+        assert ros_node.spin_until(
+            lambda: h.diag_value('/joint_states rejected') == '2', timeout=5.0)
+        assert h.diag_value('joint_trajectory rejected') == '1'
+        assert proc.stop() == 0, proc.output
+
+
+def test_timer_mode_stale_input_gives_zero_effort(ros_node):
+    params = {'control_mode': 'timer', 'control_rate': 50.0, 'input_timeout': 0.2}
+    with NodeProcess('vdc_controller', params=params) as proc:
+        h = Harness(ros_node)
+        assert ros_node.wait_for_subscribers(h.js, 1, timeout=20), proc.output
+        # No states yet: the timer publishes zero effort.
+        assert ros_node.spin_until(lambda: len(h.arm) > 3, timeout=10)
+        assert all(np.all(np.array(m.data) == 0.0) for m in h.arm)
+        h.traj.publish(hold_trajectory(Q0))
+        clock = ros_node.node.get_clock()
+
+        def now():
+            return clock.now().nanoseconds * 1e-9
+        for _ in range(10):  # fresh states: gravity compensation
+            h.state(now())
+            ros_node.spin_for(0.03)
+        g, limits = gravity_torque(Q0)
+        assert np.allclose(list(h.wheel[-1].data) + list(h.arm[-1].data),
+                           np.clip(g, -limits, limits), atol=1e-6)
+        ros_node.spin_for(0.5)  # states stop: after input_timeout, zero effort
+        assert np.all(np.array(h.arm[-1].data) == 0.0)
+        assert np.all(np.array(h.wheel[-1].data) == 0.0)
+        assert proc.stop() == 0, proc.output
