@@ -1,4 +1,4 @@
-"""The vdc_controller node as a real process over DDS: start-up checks, control, bad input, safety."""
+"""The vdc_controller node as a real process over DDS: start-up, control, bad input, safety."""
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray

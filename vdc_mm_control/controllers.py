@@ -93,8 +93,8 @@ def build_controller(config: ControllerConfig, model: RobotModel,
     if config.controller_type == 'pd':
         from vdc_mm_control.baselines import JointPdController
         return JointPdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),
-                            kd=_per_joint(config.pd_kd, n, 'pd_kd'),
-                            gravity_compensation=config.pd_gravity_compensation)
+                                 kd=_per_joint(config.pd_kd, n, 'pd_kd'),
+                                 gravity_compensation=config.pd_gravity_compensation)
     if config.controller_type == 'computed_torque':
         from vdc_mm_control.baselines import ComputedTorqueController
         return ComputedTorqueController(belief, kp=_per_joint(config.ct_kp, n, 'ct_kp'),
