@@ -79,9 +79,9 @@ def test_fixed_links_lumped_into_parent(default_model):
 
 
 MOBILES = [
-    dict(),
-    dict(axle_offset=(0.0, 0.0, 0.0)),
-    dict(axle_offset=(-0.1, 0.03, 0.02), left_axis_negative=True),
+    {},
+    {'axle_offset': (0.0, 0.0, 0.0)},
+    {'axle_offset': (-0.1, 0.03, 0.02), 'left_axis_negative': True},
 ]
 
 

@@ -1,4 +1,4 @@
-"""Zhu's 13-parameter regressor vs the rigid-body model built directly and vs Pinocchio (vdc_math 8.1 #1)."""
+"""Zhu's 13-parameter regressor vs the rigid-body model and vs Pinocchio (vdc_math 8.1 #1)."""
 
 import numpy as np
 import pinocchio as pin

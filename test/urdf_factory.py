@@ -1,4 +1,5 @@
-"""Generate test URDFs: serial arms with mixed axes, non-DH placements, zero-mass and fixed links.
+"""
+Generate test URDFs: serial arms with mixed axes, non-DH placements, zero-mass and fixed links.
 
 Used by the model/oracle tests and by benchmarks/bench_vdc_step.py. All numbers are drawn from a
 seeded generator, so every test model is reproducible but none is tuned by hand.
@@ -75,7 +76,8 @@ def _chain(rng: np.random.Generator, parent: str, n: int, prefix: str,
 def serial_arm_urdf(n: int = 6, seed: int = 0, axes: Sequence[str] = ('z', 'y', 'x', 't', '-y'),
                     zero_mass: Sequence[int] = (2,), prismatic: Sequence[int] = (),
                     payload: bool = True, non_dh: bool = True, dynamics: bool = True) -> str:
-    """Return a fixed-base serial arm: joints arm_joint_1..n on root link 'world_base'.
+    """
+    Return a fixed-base serial arm: joints arm_joint_1..n on root link 'world_base'.
 
     axes cycle through x/y/z/'t' (random tilted)/'-y'; zero_mass: 0-based link indices with no
     <inertial>; prismatic: 0-based joint indices that are prismatic; every 4th joint is
@@ -92,7 +94,8 @@ def mobile_urdf(n_arm: int = 3, seed: int = 0, axle_offset: Sequence[float] = (0
                 track: float = 0.3, radius: float = 0.06, axes: Sequence[str] = ('z', 'y', 'y'),
                 zero_mass: Sequence[int] = (), payload: bool = True, non_dh: bool = False,
                 left_axis_negative: bool = False, dynamics: bool = True) -> str:
-    """Return a differential-drive mobile manipulator whose base_link origin is off the axle.
+    """
+    Return a differential-drive mobile manipulator whose base_link origin is off the axle.
 
     The axle mid-point is at axle_offset in base_link; wheel joints 'wheel_right_joint' /
     'wheel_left_joint' (rpy -pi/2 so z points to +y; left_axis_negative flips the left wheel

@@ -14,7 +14,8 @@ ZERO_MARGIN = 0.2
 
 def body_bounds(theta: np.ndarray, factor: float, mass_scale: float,
                 length_scale: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Return (lo, hi) for one body's theta13.
+    """
+    Return (lo, hi) for one body's theta13.
 
     theta_nom +- max(factor |theta_nom|, factor * ZERO_MARGIN * scale), scale = m_s, m_s L,
     m_s L^2 for mass, first and second moments; i.e. nominal*[1-f, 1+f] (swapped for a negative
@@ -32,11 +33,12 @@ def body_bounds(theta: np.ndarray, factor: float, mass_scale: float,
 
 def actuator_bounds(theta: np.ndarray, factor: float, effort_limit: float,
                     jm_max: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Return (lo, hi) for [J_m, f_v, f_c, f_0].
+    """
+    Return (lo, hi) for [J_m, f_v, f_c, f_0].
 
-    J_m in [0, max(jm_max, (1+f) J_nom)], f_v and f_c nominal*[1-f, 1+f] with additive floors
-    (0.02 N m s/rad, 0.02 N m) and >= 0, f_0 in +-f0max, f0max = 5 % of the effort limit
-    (0.2 N m when unlimited).
+    J_m in [(1-f) J_nom, max(jm_max, (1+f) J_nom)], f_v and f_c nominal*[1-f, 1+f] with
+    additive floors (0.02 N m s/rad, 0.02 N m) and >= 0, f_0 in +-f0max, f0max = 5 % of the
+    effort limit (0.2 N m when unlimited).
     """
     jm, fv, fc, _ = (float(x) for x in theta)
     f0max = 0.05 * effort_limit if math.isfinite(effort_limit) else 0.2
@@ -47,12 +49,15 @@ def actuator_bounds(theta: np.ndarray, factor: float, effort_limit: float,
     return lo, hi
 
 
-def model_bounds(model: RobotModel, nominal: np.ndarray, factor: float = 0.5,
-                 jm_max: float = 0.01) -> Tuple[np.ndarray, np.ndarray]:
-    """Return flat (lo, hi) for the model's parameter vector (layout of RobotModel labels).
+def model_bounds(model: RobotModel, nominal: np.ndarray,
+                 factor: float = 0.5) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return flat (lo, hi) for the model's parameter vector (layout of RobotModel labels).
 
-    factor: relative half-width (`parameter_bounds`), in (0, 1]; jm_max: upper bound of an
-    actuator inertia whose nominal is 0 [kg m^2].
+    factor: relative half-width (`parameter_bounds`), > 0. The actuator inertia J_m may grow to
+    factor * M_red,jj(q = 0) (the joint's own rigid-body inertia) when its nominal is 0: an
+    overestimated J_m acts through qdd_r = ... - Lambda qdot as extra velocity feedback, which
+    destabilises the sampled loop if it is large against the joint inertia.
     """
     if not (0.0 < factor and math.isfinite(factor)):
         raise GainError(f'parameter_bounds factor must be > 0, got {factor}')
@@ -71,15 +76,19 @@ def model_bounds(model: RobotModel, nominal: np.ndarray, factor: float = 0.5,
         lo[13 * i:13 * i + 13], hi[13 * i:13 * i + 13] = body_bounds(
             th, factor, max(m, m_ref), max(com, reach, 0.05))
     off = 13 * nb
-    for k in range(model.n_joints):
+    n = model.n_joints
+    mred, _ = model.reduced_dynamics(np.zeros(n), np.zeros(n))
+    for k in range(n):
         sl = slice(off + 4 * k, off + 4 * k + 4)
-        lo[sl], hi[sl] = actuator_bounds(nominal[sl], factor, model.effort_limits[k], jm_max)
+        lo[sl], hi[sl] = actuator_bounds(nominal[sl], factor, model.effort_limits[k],
+                                         factor * float(mred[k, k]))
     return lo, hi
 
 
 def projection_step(theta: np.ndarray, s: np.ndarray, rate: np.ndarray, dt: float,
                     lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Return theta[k+1] = clip(theta + dt rho kappa s, lo, hi), Zhu's P function (section 5.3).
+    """
+    Return theta[k+1] = clip(theta + dt rho kappa s, lo, hi), Zhu's P function (section 5.3).
 
     kappa = 0 where (theta <= lo and s <= 0) or (theta >= hi and s >= 0), else 1. For theta
     inside [lo, hi] this equals clip(theta + dt rho s, lo, hi), which is what the controller's

@@ -1,4 +1,5 @@
-"""Robot model for the VDC core: URDF -> rigid bodies, joints, platform kinematics, nominal params.
+"""
+Robot model for the VDC core: URDF -> rigid bodies, joints, platform kinematics, nominal params.
 
 Pinocchio parses the URDF (it lumps links on fixed joints - caster, payload, tool - into their
 parent body and expresses every inertia in the child joint frame = URDF link frame); this module
@@ -34,7 +35,8 @@ _PRISMATIC_TYPES = ('JointModelPX', 'JointModelPY', 'JointModelPZ',
 
 @dataclass(frozen=True)
 class JointInfo:
-    """One actuated joint and the rigid body (its child link) it moves.
+    """
+    One actuated joint and the rigid body (its child link) it moves.
 
     rotation/translation: placement of the joint frame in the parent body frame at q = 0.
     axis: unit joint axis in the child (joint) frame; z6 = [0; axis] (revolute) or [axis; 0].
@@ -87,10 +89,11 @@ def _urdf_joint_data(root: ET.Element) -> Dict[str, dict]:
         lo, hi = attr('lower', -math.inf), attr('upper', math.inf)
         if jtype == 'continuous':
             lo, hi = -math.inf, math.inf
-        out[j.get('name')] = dict(
-            type=jtype, child=j.find('child').get('link'), parent=j.find('parent').get('link'),
-            effort=eff if eff > 0 else math.inf, velocity=vel if vel > 0 else math.inf,
-            lower=lo, upper=hi)
+        out[j.get('name')] = {
+            'type': jtype, 'child': j.find('child').get('link'),
+            'parent': j.find('parent').get('link'),
+            'effort': eff if eff > 0 else math.inf, 'velocity': vel if vel > 0 else math.inf,
+            'lower': lo, 'upper': hi}
     return out
 
 
@@ -122,7 +125,8 @@ def _body_link_name(pmodel: pin.Model, jid: int) -> str:
 
 
 class RobotModel:
-    """Kinematic/dynamic description of a serial arm on a differential-drive or fixed base.
+    """
+    Kinematic/dynamic description of a serial arm on a differential-drive or fixed base.
 
     Joint order everywhere: wheels (right, left), then arm joints in chain order. Bodies are the
     child links of these joints, in the same order; the root body (platform) is separate.
@@ -167,13 +171,14 @@ class RobotModel:
                   arm_joints: Sequence[str] = ('arm_joint_1', 'arm_joint_2', 'arm_joint_3'),
                   ee_frame: Optional[str] = 'ee_link',
                   wheel_radius: Optional[float] = None) -> 'RobotModel':
-        """Load a URDF. base: 'differential_drive' (2 wheel joints) or 'fixed' (no wheels).
+        """
+        Load a URDF. base: 'differential_drive' (2 wheel joints) or 'fixed' (no wheels).
 
         wheel_radius [m] overrides the radius of the wheel links' collision cylinders.
         Raises ModelError naming the offending joint/link for unsupported structures.
         """
         if base not in BASES:
-            raise ModelError(f"base must be one of {BASES}, got {base!r}")
+            raise ModelError(f'base must be one of {BASES}, got {base!r}')
         wheel_joints = list(wheel_joints) if base == 'differential_drive' else list(wheel_joints)
         if base == 'fixed' and wheel_joints:
             raise ModelError('base=fixed takes no wheel_joints, got ' + ', '.join(wheel_joints))
@@ -350,6 +355,28 @@ class RobotModel:
         pin.framesForwardKinematics(self.pin_model, data, self.pin_configuration(q, base_pose))
         return np.array(data.oMf[self.ee_frame_id].translation)
 
+    def reduced_dynamics(self, q: Sequence[float], qd: Sequence[float],
+                         data: Optional[pin.Data] = None):
+        """
+        Return (S^T M S, S^T nle(q, S qd)) at joint state (q, qd), level root at the origin.
+
+        Rigid-body part only (no armature/friction); Jw is constant in the root, so S-dot = 0.
+        """
+        data = data if data is not None else self.pin_model.createData()
+        pq = self.pin_configuration(q)
+        s = self.selection
+        m = pin.crba(self.pin_model, data, pq)
+        m = np.triu(m) + np.triu(m, 1).T
+        h = s.T @ pin.nonLinearEffects(self.pin_model, data, pq, s @ np.asarray(qd, dtype=float))
+        return s.T @ m @ s, h
+
+    def body_inertia_diagonal(self, pin_id: int) -> np.ndarray:
+        """Return [m, m, m, diag(I_O)] of a body: mass and inertia about its frame origin."""
+        iner = self.pin_model.inertias[pin_id]
+        c = np.array(iner.lever)
+        i_o = np.array(iner.inertia) + iner.mass * ((c @ c) * np.eye(3) - np.outer(c, c))
+        return np.array([iner.mass] * 3 + list(np.diag(i_o)))
+
     # ------------------------------------------------------------------ parameters
     def body_theta(self, pin_id: int) -> np.ndarray:
         """Return theta13 of Pinocchio body pin_id (lumped inertia, joint frame)."""
@@ -391,7 +418,8 @@ class RobotModel:
         return labels
 
     def perturbed(self, scale: float, seed: int = 0) -> 'RobotModel':
-        """Return a copy whose bodies and actuators are scaled by random factors in [1-s, 1+s].
+        """
+        Return a copy whose bodies and actuators are scaled by random factors in [1-s, 1+s].
 
         Per body: mass, each COM coordinate and each principal moment of inertia get their own
         factor (the principal axes are kept; the triangle inequality is restored if needed), so

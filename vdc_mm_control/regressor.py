@@ -1,4 +1,5 @@
-"""Zhu's 13-parameter rigid-body regressor and the 4-parameter actuator regressor (numpy form).
+"""
+Zhu's 13-parameter rigid-body regressor and the 4-parameter actuator regressor (numpy form).
 
 vdc_math.md section 2 (rigid body) and section 4.4 (actuator). The controller's hot path (vdc.py)
 inlines the same table with plain floats; these functions are the readable reference the tests
@@ -33,7 +34,8 @@ def theta_from_inertia(mass: float, com: np.ndarray, inertia_c: np.ndarray) -> n
 
 
 def inertia_from_theta(theta: np.ndarray) -> Tuple[float, np.ndarray, np.ndarray]:
-    """Return (mass, com, inertia about the COM) from a physically consistent theta13.
+    """
+    Return (mass, com, inertia about the COM) from a physically consistent theta13.
 
     The COM second moments theta5..7 are ignored (they follow from m and h = m c).
     """
@@ -69,7 +71,7 @@ def pi_to_theta(pi: np.ndarray) -> np.ndarray:
 
 def mcg(mass: float, com: np.ndarray, inertia_c: np.ndarray, omega: np.ndarray,
         g: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return Zhu's M_A, C_A(omega), G_A (vdc_math.md section 2.1); g = minus gravity, body frame."""
+    """Return Zhu's M_A, C_A(omega), G_A (vdc_math.md 2.1); g = minus gravity, body frame."""
     m = float(mass)
     sc = skew(com)
     sw = skew(omega)
@@ -90,7 +92,8 @@ def mcg(mass: float, com: np.ndarray, inertia_c: np.ndarray, omega: np.ndarray,
 
 def body_regressor(vr: np.ndarray, dvr: np.ndarray, omega: np.ndarray,
                    g: np.ndarray) -> np.ndarray:
-    """Return Y (6x13) with Y theta = M dV_r + C(omega) V_r + G (entry table of section 2.3).
+    """
+    Return Y (6x13) with Y theta = M dV_r + C(omega) V_r + G (entry table of section 2.3).
 
     vr = [v; omega_r] required velocity, dvr = [a; alpha] its derivative (body components),
     omega = actual angular velocity, g = minus gravity in the body frame.

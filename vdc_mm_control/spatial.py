@@ -1,4 +1,5 @@
-"""6-D spatial algebra helpers (linear first, angular second), vdc_math.md section 1.
+"""
+6-D spatial algebra helpers (linear first, angular second), vdc_math.md section 1.
 
 These numpy helpers are used at construction time and by the tests; the controller's hot path
 inlines the same formulas with plain floats (see vdc.py).
@@ -29,7 +30,8 @@ def rot_z(a: float) -> np.ndarray:
 
 
 def u_matrix(rot: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Return the force/moment transformation ^A U_B for ^A R_B = rot, ^A r_AB = r (6x6).
+    """
+    Return the force/moment transformation ^A U_B for ^A R_B = rot, ^A r_AB = r (6x6).
 
     ^A F = ^A U_B ^B F and ^B V = (^A U_B)^T ^A V (vdc_math.md section 1.3).
     """

@@ -1,4 +1,5 @@
-"""Adaptive Virtual Decomposition Control of a serial arm on a differential-drive/fixed base.
+"""
+Adaptive Virtual Decomposition Control of a serial arm on a differential-drive/fixed base.
 
 Implements vdc_math.md exactly: joint-level required velocities (section 3.1), the platform from
 the wheel kinematics V_P = Jw phidot (3.2, 6), the forward recursion of V_r, V_r - V and
@@ -31,7 +32,8 @@ _tanh = math.tanh
 
 def _wrench(t, o, vx, vy, vz, rx, ry, rz, ax, ay, az, lx, ly, lz, gx, gy, gz,
             ex, ey, ez, ux, uy, uz, sout):
-    """Return Y(V_r, dV_r, w, g) theta (6 floats); append s = Y^T (V_r - V) to sout if a list.
+    """
+    Return Y(V_r, dV_r, w, g) theta (6 floats); append s = Y^T (V_r - V) to sout if a list.
 
     v/r: required linear/angular velocity, a/l: their derivative, g: minus gravity, e/u: linear/
     angular part of V_r - V, all in the body frame; the actual omega is r - u. Table of
@@ -98,7 +100,8 @@ def _wrench(t, o, vx, vy, vz, rx, ry, rz, ax, ay, az, lx, ly, lz, gx, gy, gz,
 
 
 class VdcController:
-    """Adaptive VDC for a RobotModel (joint order: wheels right, left, then arm chain).
+    """
+    Adaptive VDC for a RobotModel (joint order: wheels right, left, then arm chain).
 
     gains: VdcGains (None = defaults); bounds: None (nominal*[0.5, 1.5] with margins, see
     adaptation.model_bounds), a float factor, or a (lo, hi) pair of flat arrays in the layout of
@@ -114,7 +117,7 @@ class VdcController:
         """Precompute all constants of the model (placements, axes, gains, layout)."""
         self.model = model
         self.gains = gains if gains is not None else VdcGains()
-        self._g = self.gains.resolve(model.n_wheels, len(model.arm_joints))
+        self._g = self.gains.resolve(model)
         self.adaptation_enabled = bool(adaptation_enabled)
         n = model.n_joints
         self.n = n
@@ -226,7 +229,8 @@ class VdcController:
     # ------------------------------------------------------------------ public API
     def inverse_dynamics(self, q: Sequence[float], qd: Sequence[float],
                          qdd: Sequence[float]) -> np.ndarray:
-        """Return joint torques [N m / N] with the current estimates, qd_r = qd, qdd_r = qdd.
+        """
+        Return joint torques [N m / N] with the current estimates, qd_r = qd, qdd_r = qdd.
 
         No feedback, no adaptation, no saturation.
         """
@@ -237,7 +241,8 @@ class VdcController:
 
     def update(self, q: Sequence[float], qd: Sequence[float], q_d: Sequence[float],
                qd_d: Sequence[float], qdd_d: Sequence[float], dt: float) -> np.ndarray:
-        """Run one control step of period dt [s]; return the unsaturated joint torques.
+        """
+        Run one control step of period dt [s]; return the unsaturated joint torques.
 
         q, qd: measured positions/rates; q_d, qd_d, qdd_d: desired. Adapts the estimates if
         enabled (frozen in a saturated step when effort_limits were given). Raises ValueError
@@ -269,7 +274,8 @@ class VdcController:
 
     def compute(self, q: Sequence[float], qd: Sequence[float], qd_r: Sequence[float],
                 qdd_r: Sequence[float]) -> Tuple[np.ndarray, np.ndarray, dict]:
-        """Return (tau, s, record) for given required joint rates (no adaptation; for analysis).
+        """
+        Return (tau, s, record) for given required joint rates (no adaptation; for analysis).
 
         record: per body (root 'root' first if mobile, then joint order) the 6-D V, V_r, dV_r,
         g, F*_r and F_r in the body frame.
