@@ -1,4 +1,5 @@
-"""Consistent Overhead Byte Stuffing (COBS), as used by the wheel-base protocol.
+"""
+Consistent Overhead Byte Stuffing (COBS), as used by the wheel-base protocol.
 
 Cheshire and Baker, "Consistent Overhead Byte Stuffing", IEEE/ACM ToN 7(2), 1999. The encoded
 block contains no 0x00 byte, so 0x00 can delimit frames; overhead is at most one byte per 254.

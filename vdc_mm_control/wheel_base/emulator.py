@@ -1,4 +1,5 @@
-"""Emulated base MCU on a pseudo-terminal (protocol v1.0), with a motor and robot model.
+"""
+Emulated base MCU on a pseudo-terminal (protocol v1.0), with a motor and robot model.
 
 Run it for a driver to talk to::
 
@@ -67,7 +68,8 @@ class EmulatorStats:
 
 
 class WheelBaseEmulator:
-    """A base MCU + motors + robot, on a pty; thread-safe API for tests and the CLI.
+    """
+    A base MCU + motors + robot, on a pty; thread-safe API for tests and the CLI.
 
     baud: serial rate used for byte pacing. time_offset_us / encoder_offset: initial MCU clock
     and encoder counter values (start them near 2**32 / 2**31 to exercise wrap handling).
@@ -147,7 +149,7 @@ class WheelBaseEmulator:
 
     @property
     def faults(self) -> LinkFaults:
-        """Current fault settings."""
+        """Return the current fault settings."""
         return self._faults
 
     def unplug(self) -> None:
@@ -247,7 +249,8 @@ class WheelBaseEmulator:
             self.firmware.bad_frame()
 
     def _send(self, msg: p.Message) -> None:
-        """Queue a frame for transmission at the current simulated time.
+        """
+        Queue a frame for transmission at the current simulated time.
 
         The MCU's UART buffer holds the frame being sent plus one more: a TELEMETRY sample that
         would have to wait longer than its own transmission time is skipped (tx_skipped).

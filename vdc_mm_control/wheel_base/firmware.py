@@ -1,4 +1,5 @@
-"""Reference model of the base MCU firmware (protocol v1.0), in the MCU's integer arithmetic.
+"""
+Reference model of the base MCU firmware (protocol v1.0), in the MCU's integer arithmetic.
 
 This is what ``docs/wheel_base_protocol.md`` §7-9 specifies: message handling, the 1 kHz current
 PI loop, the 100 Hz velocity PI loop, the velocity filter, the watchdog and the fault flags. It
@@ -37,7 +38,7 @@ class FirmwareDefaults:
     current_kp: float = 0.05         # permille per mA
     current_ki: float = 0.15         # permille per (mA tick)
     velocity_kp: float = 0.05        # permille per (count/s)
-    velocity_ki: float = 0.0005      # permille per (count/s velocity tick)
+    velocity_ki: float = 0.005       # permille per (count/s velocity tick)
     undervoltage_mv: int = 10500
     foldback: float = 0.5            # permille per mA above the limit (PWM/velocity modes)
 
@@ -198,7 +199,8 @@ class Firmware:
     # ---------------------------------------------------------------- control loop
     def tick(self, raw_counts: Tuple[int, int], current_ma: Tuple[int, int],
              vbat_mv: int) -> Tuple[int, int]:
-        """Advance one PI tick (period current_loop_us) and return the PWM duties [permille].
+        """
+        Advance one PI period (current_loop_us) and return the PWM duties [permille].
 
         raw_counts: hardware quadrature counters (unbounded ints, forward positive).
         """

@@ -1,4 +1,5 @@
-"""Serial link to the base MCU over pyserial: reader thread, reconnect, error counters.
+"""
+Serial link to the base MCU over pyserial: reader thread, reconnect, error counters.
 
 :class:`SerialLink` owns the port. Its reader thread opens it (retrying every
 ``reconnect_period`` while it is missing), feeds received bytes to a
@@ -39,7 +40,8 @@ FrameCallback = Callable[[p.Frame, float, float], None]
 
 
 class SerialLink:
-    """Thread-safe link; ``send`` may be called from any thread.
+    """
+    Thread-safe link; ``send`` may be called from any thread.
 
     port: device path (e.g. /dev/ttyUSB0 or an emulator symlink). baudrate [baud].
     telemetry_timeout [s]: silence after which a timeout episode is counted. reconnect_period [s].

@@ -1,4 +1,5 @@
-"""Encoder counts -> wheel angles -> differential-drive odometry (no ROS needed).
+"""
+Encoder counts -> wheel angles -> differential-drive odometry (no ROS needed).
 
 Counters from the MCU are int32 (and its clock uint32 us); :class:`Unwrapper` turns them into
 unbounded Python ints by taking each difference modulo 2**bits, so they never wrap or overflow,
@@ -15,7 +16,8 @@ import numpy as np
 
 
 class Unwrapper:
-    """Unwrap a modular counter of ``bits`` bits into an unbounded integer.
+    """
+    Unwrap a modular counter of ``bits`` bits into an unbounded integer.
 
     Assumes consecutive samples differ by less than half the range (2**(bits-1)), i.e. for the
     encoder at 40,000 counts/s: samples at most 14.9 hours apart.
@@ -68,7 +70,8 @@ class OdometryState:
 
 
 class DiffDriveOdometry:
-    """Dead reckoning of a differential-drive base from wheel angles.
+    """
+    Dead reckoning of a differential-drive base from wheel angles.
 
     wheel_radius [m], wheel_separation [m] (track between wheel contact points), axle [m]: the
     axle midpoint's position in base_link (x, y). slip_variance [m^2 per m travelled],
@@ -162,7 +165,8 @@ class WheelSample:
 
 
 class EncoderTracker:
-    """Turn raw telemetry fields into unwrapped wheel angles, rejecting implausible jumps.
+    """
+    Turn raw telemetry fields into unwrapped wheel angles, rejecting implausible jumps.
 
     counts_per_rev: encoder counts per wheel turn. max_speed [rad/s]: a sample whose count change
     implies a faster wheel (or whose MCU time does not advance) is rejected; after
@@ -191,7 +195,8 @@ class EncoderTracker:
 
     def update(self, time_us: int, enc_right: int, enc_left: int, vel_right: float,
                vel_left: float) -> Tuple[Optional[WheelSample], bool]:
-        """Return (sample or None if rejected, whether the odometry must re-base first).
+        """
+        Return (sample or None if rejected, whether the odometry must re-base first).
 
         vel_*: wheel speeds [counts/s].
         """

@@ -1,4 +1,5 @@
-"""Physics of the emulated base: two 12 V DC gear motors on a differential-drive robot.
+"""
+Physics of the emulated base: two 12 V DC gear motors on a differential-drive robot.
 
 All motor values are ESTIMATEs derived in ``../shared/design/hardware.md`` §5 from the only known
 data (12 V, 200 rpm, 30:1); they are consistent with each other: at 12 V without load the wheel
@@ -39,13 +40,14 @@ class MotorParams:
 
     @property
     def counts_per_rev(self) -> int:
-        """Encoder counts per wheel turn (4 x CPR x N = 12,000)."""
+        """Return the encoder counts per wheel turn (4 x CPR x N = 12,000)."""
         return int(4 * self.encoder_cpr * self.gear_ratio)
 
 
 @dataclass(frozen=True)
 class BaseParams:
-    """Robot geometry and inertia, from urdf/vdc_mobile_manipulator.urdf (rounded).
+    """
+    Robot geometry and inertia, from urdf/vdc_mobile_manipulator.urdf (rounded).
 
     Simplification: the centre of mass is put on the axle midpoint (the URDF's platform CoM is
     0.06 m behind it); the caster is frictionless.

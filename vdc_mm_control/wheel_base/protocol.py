@@ -1,4 +1,5 @@
-"""Wheel-base MCU protocol v1.0: message layouts, framing, CRC and a streaming frame parser.
+"""
+Wheel-base MCU protocol v1.0: message layouts, framing, CRC and a streaming frame parser.
 
 Normative description: ``docs/wheel_base_protocol.md``. A frame on the wire is
 ``COBS(type | seq | payload | crc16_le) 0x00`` where the CRC is CRC-16/XMODEM (poly 0x1021, init
@@ -168,7 +169,8 @@ class SetConfig:
 
 @dataclass(frozen=True)
 class Telemetry:
-    """0x81: streamed MCU state, sampled at one PI tick.
+    """
+    0x81: streamed MCU state, sampled at one PI tick.
 
     time_us: MCU clock [us], uint32, wraps. enc_*: cumulative counts, int32, wrap modulo 2**32.
     vel_*: filtered wheel velocity [2 counts/s]. cur_*: motor current [mA]. pwm_*: applied duty
@@ -321,7 +323,8 @@ class ParserStats:
 
 
 class FrameParser:
-    """Streaming decoder: feed arbitrary bytes, get CRC-checked frames; never raises.
+    """
+    Streaming decoder: feed arbitrary bytes, get CRC-checked frames; never raises.
 
     Bytes accumulate until a 0x00 delimiter. A block longer than ``max_frame`` encoded bytes is
     discarded (overflow) and the parser skips to the next delimiter. If ``frame_timeout`` [s] is
@@ -351,7 +354,7 @@ class FrameParser:
 
     @property
     def pending(self) -> int:
-        """Number of buffered bytes of an unfinished frame."""
+        """Return the number of buffered bytes of an unfinished frame."""
         return len(self._buf)
 
     def expire(self, now: float) -> None:

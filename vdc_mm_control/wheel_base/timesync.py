@@ -5,7 +5,8 @@ from typing import Deque, Optional, Tuple
 
 
 class ClockMapper:
-    """Estimate host_time = mcu_time + offset from (mcu_time, host receive time) pairs.
+    """
+    Estimate host_time = mcu_time + offset from (mcu_time, host receive time) pairs.
 
     Every receive time is the sample time plus a non-negative delay (transmission, OS, reader
     thread), so the smallest ``host - mcu`` over a sliding window of ``window`` samples is the
@@ -24,7 +25,7 @@ class ClockMapper:
 
     @property
     def offset(self) -> Optional[float]:
-        """Current offset estimate [s], None before the first sample."""
+        """Return the current offset estimate [s], None before the first sample."""
         return self._mins[0][1] if self._mins else None
 
     def update(self, mcu_time: float, host_time: float) -> float:

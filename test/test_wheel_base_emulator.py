@@ -1,0 +1,214 @@
+"""The MCU emulator over a real pty with real pyserial: handshake, PI loops, watchdog, faults."""
+
+import math
+import time
+
+import pytest
+
+from vdc_mm_control.wheel_base import protocol as p
+from vdc_mm_control.wheel_base.emulator import WheelBaseEmulator
+from vdc_mm_control.wheel_base.firmware import Firmware
+from vdc_mm_control.wheel_base.link import SerialLink
+from vdc_mm_control.wheel_base.plant import BasePlant
+
+
+class Host:
+    """A minimal host on SerialLink collecting every frame."""
+
+    def __init__(self, port: str, baud: int = 115200) -> None:
+        self.frames = []
+        self.link = SerialLink(port, baud, on_frame=lambda f, *_: self.frames.append(f),
+                               reconnect_period=0.05)
+        self.link.start()
+        assert self.wait(lambda: self.link.connected, 3.0)
+
+    def wait(self, pred, timeout: float = 2.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            time.sleep(0.005)
+        return pred()
+
+    def of(self, cls):
+        return [f.msg for f in self.frames if isinstance(f.msg, cls)]
+
+    def request(self, msg, timeout: float = 1.0):
+        """Send msg and return the answer (ACK or HELLO_REPLY) to it."""
+        n = len(self.frames)
+        seq = self.link.send(msg)
+        assert seq is not None
+
+        def answer():
+            for f in self.frames[n:]:
+                if isinstance(f.msg, p.Ack) and f.msg.acked_seq == seq:
+                    return f.msg
+                if isinstance(f.msg, p.HelloReply) and isinstance(msg, p.Hello):
+                    return f.msg
+            return None
+        assert self.wait(lambda: answer() is not None, timeout), msg
+        return answer()
+
+    def close(self) -> None:
+        self.link.stop()
+
+
+@pytest.fixture
+def emu(tmp_path):
+    e = WheelBaseEmulator(str(tmp_path / 'ttyBASE'), time_offset_us=2**32 - 500_000,
+                          encoder_offset=2**31 - 3000).start()
+    yield e
+    e.stop()
+
+
+@pytest.fixture
+def host(emu):
+    h = Host(emu.port)
+    yield h
+    h.close()
+
+
+def test_handshake_and_refusals(emu, host):
+    assert host.wait(lambda: len(host.of(p.Telemetry)) >= 3)
+    assert host.of(p.Telemetry)[-1].faults & p.Fault.NOT_CONFIGURED
+    assert host.request(p.SetMode(p.Mode.CURRENT)).status == p.AckStatus.NOT_CONFIGURED
+    assert host.request(p.Hello(major=2)).status == p.AckStatus.VERSION_MISMATCH
+    reply = host.request(p.Hello())
+    assert isinstance(reply, p.HelloReply)
+    assert reply.counts_per_rev == 12000 == emu.motor.counts_per_rev
+    assert host.link.send(p.SetCurrent(100, 100)) is not None
+    assert host.wait(lambda: any(a.status == p.AckStatus.WRONG_MODE for a in host.of(p.Ack)))
+    assert host.request(p.SetConfig(10, 2000, 10)).status == p.AckStatus.BAD_VALUE
+    assert host.request(p.SetConfig(300, 2000, 20)).status == p.AckStatus.OK
+    assert host.request(p.SetMode(7)).status == p.AckStatus.BAD_VALUE
+    unknown = p.encode_raw(0x42, 9, b'')
+    host.link._ser.write(unknown)
+    assert host.wait(lambda: any(a.acked_type == 0x42 and a.status == p.AckStatus.UNKNOWN_TYPE
+                                 for a in host.of(p.Ack)))
+    snap = emu.snapshot()
+    assert (snap['watchdog_ms'], snap['current_limit_ma'], snap['telemetry_period_ms']) == (
+        300, 2000, 20)
+    emu.set_estop_input(True)
+    assert host.request(p.SetMode(p.Mode.CURRENT)).status == p.AckStatus.INHIBITED
+    assert host.wait(lambda: host.of(p.Telemetry)[-1].faults & p.Fault.ESTOP_INPUT)
+
+
+def test_current_mode_motion_matches_motor_model_and_watchdog_stops(emu, host):
+    host.request(p.Hello())
+    assert host.request(p.SetMode(p.Mode.CURRENT)).status == p.AckStatus.OK
+    i_ma = 150  # 0.062 N m: about 7 rad/s after 1 s, far from voltage saturation
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:
+        host.link.send(p.SetCurrent(i_ma, i_ma))
+        time.sleep(0.02)
+    tel = [t for t in host.of(p.Telemetry) if t.mode == p.Mode.CURRENT]
+    # The current loop holds the setpoint (within two ADC steps) once it has settled.
+    assert all(abs(t.cur_right - i_ma) <= 20 for t in tel[10:])
+    # Wheel acceleration from the motor model: (K i - tc - b w) / (Jw + m r^2 / 2), solved in
+    # closed form between two telemetry samples (encoder counts and the MCU clock).
+    plant = BasePlant(emu.motor, emu.base)
+    m = emu.motor
+    j = plant.straight_inertia
+    tau = m.torque_constant * i_ma / 1000.0 - m.coulomb_friction
+    a, b = tel[20], tel[-5]
+    dt = ((b.time_us - a.time_us) % 2**32) * 1e-6
+    k = 2 * math.pi / m.counts_per_rev
+    w_inf = tau / m.viscous_friction
+    w0 = a.vel_right * 2 * k
+    decay = math.exp(-m.viscous_friction * dt / j)
+    w1 = w_inf + (w0 - w_inf) * decay
+    dphi = w_inf * dt + (w0 - w_inf) * j / m.viscous_friction * (1 - decay)
+    assert b.vel_right * 2 * k == pytest.approx(w1, rel=0.03)
+    enc = ((b.enc_right - a.enc_right) % 2**32) * k
+    assert enc == pytest.approx(dphi, rel=0.03)
+    # Counters crossed the int32 / uint32 wrap during the run (offsets near the limits).
+    assert any(t.enc_right < 0 for t in tel) and any(t.enc_right > 0 for t in tel)
+    # Stop sending: the MCU watchdog (250 ms) disables and the wheels brake to a stop.
+    stopped = time.monotonic()
+    assert host.wait(lambda: host.of(p.Telemetry)[-1].faults & p.Fault.WATCHDOG, 1.0)
+    trip = time.monotonic() - stopped
+    assert 0.2 < trip < 0.5
+    assert host.of(p.Telemetry)[-1].mode == p.Mode.DISABLED
+    assert host.wait(lambda: abs(emu.snapshot()['wheel_omega'][0]) < 0.05, 3.0)
+    assert emu.snapshot()['watchdog_trips'] == 1
+
+
+def test_velocity_mode_reaches_setpoint(emu, host):
+    host.request(p.Hello())
+    host.request(p.SetMode(p.Mode.VELOCITY))
+    target = 12000  # one wheel turn per second
+    t_end = time.monotonic() + 2.5
+    while time.monotonic() < t_end:
+        host.link.send(p.SetVelocity(target, -target))
+        time.sleep(0.02)
+    t = host.of(p.Telemetry)[-1]
+    assert t.vel_right * 2 == pytest.approx(target, rel=0.03)
+    assert t.vel_left * 2 == pytest.approx(-target, rel=0.03)
+    snap = emu.snapshot()
+    assert snap['wheel_omega'][0] == pytest.approx(2 * math.pi, rel=0.03)
+
+
+def test_faults_are_seen_by_the_host(emu, host):
+    host.request(p.Hello())
+    emu.set_faults(corrupt_rate=0.01, rx_corrupt_rate=0.01, garbage_rate=0.2,
+                   truncate_rate=0.05, drop_rate=0.05)
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:
+        host.link.send(p.Heartbeat())
+        time.sleep(0.01)
+    s = host.link.snapshot()
+    assert s['crc_errors'] + s['cobs_errors'] > 0 and s['garbage_bytes'] > 0
+    assert s['frames_lost'] > 0
+    assert emu.snapshot()['rx_errors'] > 0
+    emu.set_faults(corrupt_rate=0.0, rx_corrupt_rate=0.0, garbage_rate=0.0, truncate_rate=0.0,
+                   drop_rate=0.0, mute=True)
+    time.sleep(0.05)
+    n = len(host.of(p.Telemetry))
+    time.sleep(0.2)
+    assert len(host.of(p.Telemetry)) == n
+    assert host.link.counters.timeouts >= 1
+    emu.set_faults(mute=False)
+    assert host.wait(lambda: len(host.of(p.Telemetry)) > n + 3)
+
+
+def test_unplug_replug(emu, host):
+    assert host.wait(lambda: len(host.of(p.Telemetry)) > 2)
+    emu.unplug()
+    assert host.wait(lambda: not host.link.connected, 2.0)
+    emu.replug()
+    assert host.wait(lambda: host.link.connected, 3.0)
+    n = len(host.of(p.Telemetry))
+    assert host.wait(lambda: len(host.of(p.Telemetry)) > n + 5, 2.0)
+    assert host.link.counters.connects == 2 and host.link.counters.read_errors >= 1
+
+
+def test_baud_pacing_limits_throughput(tmp_path):
+    # At 57600 baud a 2 ms telemetry period cannot be met: one 37-byte frame takes 6.4 ms.
+    with WheelBaseEmulator(str(tmp_path / 'tty57'), baud=57600) as emu:
+        h = Host(emu.port, 57600)
+        try:
+            h.request(p.Hello(), timeout=2.0)
+            h.request(p.SetConfig(250, 2000, 2), timeout=2.0)
+            time.sleep(0.2)
+            n0, t0 = len(h.of(p.Telemetry)), time.monotonic()
+            time.sleep(1.0)
+            rate = (len(h.of(p.Telemetry)) - n0) / (time.monotonic() - t0)
+        finally:
+            h.close()
+    bound = 57600 / 10 / p.wire_size(p.Telemetry)
+    assert rate <= bound * 1.05
+    assert rate > 0.5 * bound
+    assert emu.stats.tx_skipped > 0
+
+
+def test_firmware_pi_is_integer_and_antiwindup():
+    fw = Firmware()
+    fw.handle(p.Frame(0, p.Hello()))
+    fw.handle(p.Frame(1, p.SetMode(p.Mode.CURRENT)))
+    fw.handle(p.Frame(2, p.SetCurrent(2000, -2000)))
+    # No current flows (open circuit): the output saturates and the integrator stops at the limit.
+    for _ in range(200):
+        duty = fw.tick((0, 0), (0, 0), 12000)
+    assert duty == (1000, -1000)
+    assert abs(fw.current_pi[0].integ) <= 1000 << 16
+    assert all(isinstance(v, int) for v in duty)
