@@ -406,6 +406,28 @@ class DynamixelBus:
             self.write_item(i, 'torque_enable', 1 if on else 0)
             self.info[i].torque_enabled = on
 
+    def hold_position(self, current_limit: float) -> None:
+        """
+        Leave the servos holding their present position with torque on (``on_shutdown: hold``).
+
+        P2: torque off, Bus Watchdog 0 (nobody will feed it), Operating Mode 5 (current-based
+        position), Goal Current = ``current_limit`` [A] (the mode switch set it to Current
+        Limit), Goal Position = Present Position, torque on. P1: Goal Position = Present
+        Position, Torque Ctrl Mode Enable 0 (joint mode; torque stays on).
+        """
+        for i in self.ids:
+            if self.p2:
+                self.write_item(i, 'torque_enable', 0)
+                self.write_item(i, 'bus_watchdog', 0)
+                self.write_item(i, 'operating_mode', 5)
+                limit = self.info[i].current_limit_raw or 1941
+                self.write_item(i, 'goal_current', min(limit, cv.p2_amps_to_raw(current_limit)))
+                self.write_item(i, 'goal_position', self.read_item(i, 'present_position'))
+                self.write_item(i, 'torque_enable', 1)
+            else:
+                self.write_item(i, 'goal_position', self.read_item(i, 'present_position'))
+                self.write_item(i, 'torque_ctrl_mode_enable', 0)
+
     def clear_watchdog(self, dxl_id: int) -> None:
         """P2: clear a Bus Watchdog trip (write 0), Goal Current 0, re-arm the watchdog."""
         self.write_item(dxl_id, 'bus_watchdog', 0)
@@ -462,6 +484,8 @@ class DynamixelBus:
             samples = self._receive()
         except IO_ERRORS as exc:
             raise PortLost(f'{self.cfg.port}: {exc}') from exc
+        finally:
+            port.is_using = False      # txPacket took the port; rxPacket may not have run
         self.last_cycle_read_s = time.perf_counter() - t0
         return samples
 

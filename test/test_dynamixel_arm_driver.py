@@ -1,0 +1,368 @@
+"""
+The real ``dynamixel_arm_driver`` node (a subprocess) against the MX-64 emulator over a pty.
+
+Expected raw values and SI values are computed here from the torque constants and the datasheet
+units (3.36 mA, 4.5 mA, 0.229 rpm, 0.114 rpm, 4096 counts/rev), not taken from the code under
+test. The emulator runs in this process, so its control tables are inspected directly.
+"""
+
+import math
+import sys
+import time
+import xml.etree.ElementTree as ET
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from node_process import NodeProcess
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from vdc_mm_control.dynamixel.emulator import MX64Emulator
+from vdc_mm_control.resources import share_file
+from vdc_mm_control.ros_common import qos
+
+MODULE = 'dynamixel_arm_driver'
+JOINTS = ['arm_joint_1', 'arm_joint_2', 'arm_joint_3']
+KT = [1.40, 1.463, 1.50]
+DIRECTIONS = [1, -1, 1]
+ZERO = [0.1, 0.0, -0.2]
+LIMITS = [6.0, 6.0, 2.0]
+A_PER_UNIT = {2.0: 3.36e-3, 1.0: 4.5e-3}                 # datasheet current units
+RPM_PER_UNIT = {2.0: 0.229, 1.0: 0.114}
+
+
+@pytest.fixture(autouse=True)
+def _short_gil_slices():
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(2e-4)     # the emulator thread must answer within a few ms
+    yield
+    sys.setswitchinterval(old)
+
+
+def _params(link, protocol, **over):
+    p = {'port': link, 'protocol_version': protocol, 'baudrate': 1000000, 'ids': [1, 2, 3],
+         'joints': JOINTS, 'torque_constants': KT, 'directions': DIRECTIONS,
+         'zero_offsets': ZERO, 'effort_limits': LIMITS, 'current_limit': 4.5,
+         'command_timeout': 0.3, 'rate': 100.0, 'packet_timeout_margin': 20.0,
+         'reconnect_period': 0.2, 'watchdog': 0.5}
+    p.update(over)
+    return p
+
+
+def _expected_goal(protocol, k, effort):
+    """Goal raw from e-Manual units: P2 signed 3.36 mA; P1 4.5 mA magnitude + bit 10 for CW."""
+    amps = DIRECTIONS[k] * max(-LIMITS[k], min(LIMITS[k], effort)) / KT[k]
+    if protocol == 2.0:
+        return round(amps / A_PER_UNIT[2.0])
+    mag = round(abs(amps) / A_PER_UNIT[1.0])
+    return mag + (1024 if amps < 0 and mag else 0)
+
+
+def _goals(emu, protocol):
+    name = 'goal_current' if protocol == 2.0 else 'goal_torque'
+    return [emu.read_item(i, name) for i in (1, 2, 3)]
+
+
+def _torque(emu):
+    return [emu.read_item(i, 'torque_enable') for i in (1, 2, 3)]
+
+
+def _diag_values(diags, name_part):
+    for arr in reversed(diags):
+        for st in arr.status:
+            if name_part in st.name:
+                return st, {kv.key: kv.value for kv in st.values}
+    return None, {}
+
+
+def _command(pub, efforts):
+    msg = Float64MultiArray()
+    msg.data = [float(e) for e in efforts]
+    pub.publish(msg)
+
+
+def _spin_commanding(ros_node, pub, efforts, predicate, timeout=8.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        _command(pub, efforts)
+        ros_node.spin_for(0.05)
+        if predicate():
+            return True
+    return predicate()
+
+
+def _start(tmp_path, protocol, **emu_kw):
+    link = str(tmp_path / 'ttyDXL')
+    emu = MX64Emulator(protocol, [1, 2, 3], link=link, timing=True, precise_timing=False,
+                       **emu_kw).start()
+    return emu, link
+
+
+@pytest.mark.parametrize('protocol', [2.0, 1.0])
+def test_units_signs_timeout_estop_and_sigint(tmp_path, ros_node, protocol):
+    emu, link = _start(tmp_path, protocol)
+    try:
+        js = ros_node.subscribe(JointState, '/joint_states')
+        diags = ros_node.subscribe(DiagnosticArray, '/diagnostics')
+        pub = ros_node.publisher(Float64MultiArray, '/arm_controller/commands')
+        estop = ros_node.publisher(Bool, '/emergency_stop', qos.LATCHED)
+        with NodeProcess(MODULE, _params(link, protocol)) as node:
+            assert ros_node.spin_until(lambda: len(js) > 5, 20.0), node.output
+            # start-up sequence left its marks in the tables
+            for i in (1, 2, 3):
+                assert emu.read_item(i, 'torque_enable') == 1
+                assert emu.read_item(i, 'return_delay_time') == 0
+                if protocol == 2.0:
+                    assert emu.read_item(i, 'operating_mode') == 0
+                    assert emu.read_item(i, 'bus_watchdog') == round(0.5 / 0.020)
+                else:
+                    assert emu.read_item(i, 'torque_ctrl_mode_enable') == 1
+            assert _goals(emu, protocol) == [0, 0, 0]
+
+            # --- feedback: freeze the motors and put known raw values in the tables (within
+            # half a turn of the start, so that the P1 unwrapper keeps the first branch)
+            raw_pos, raw_vel, raw_cur = [1000, 2000, 100], [25, -40, 0], [120, -75, 10]
+            for k, i in enumerate((1, 2, 3)):
+                emu.freeze(i)
+                emu.write_item(i, 'present_position', raw_pos[k])
+                if protocol == 2.0:
+                    emu.write_item(i, 'present_velocity', raw_vel[k])
+                    emu.write_item(i, 'present_current', raw_cur[k])
+                else:
+                    v = raw_vel[k]
+                    emu.write_item(i, 'present_speed', abs(v) + (1024 if v < 0 else 0))
+                    emu.write_item(i, 'current', 2048 + raw_cur[k])
+            n0 = len(js)
+            assert ros_node.spin_until(lambda: len(js) > n0 + 5, 5.0)
+            m = js[-1]
+            assert list(m.name) == JOINTS
+            assert len(m.position) == len(m.velocity) == len(m.effort) == 3
+            for k in range(3):
+                d = DIRECTIONS[k]
+                pos = d * (raw_pos[k] * 2 * math.pi / 4096 - ZERO[k])
+                vel = d * raw_vel[k] * RPM_PER_UNIT[protocol] * 2 * math.pi / 60
+                eff = d * KT[k] * raw_cur[k] * A_PER_UNIT[protocol]
+                assert m.position[k] == pytest.approx(pos, abs=1e-9)
+                assert m.velocity[k] == pytest.approx(vel, abs=1e-9)
+                assert m.effort[k] == pytest.approx(eff, abs=1e-9)
+            for i in (1, 2, 3):
+                emu.freeze(i, False)
+
+            # --- commands: N m -> raw goal units with direction, clamp to effort_limits
+            efforts = [0.5, 0.8, 3.0]          # joint 3 is clamped to 2.0 N m
+            want = [_expected_goal(protocol, k, e) for k, e in enumerate(efforts)]
+            assert want[1] != 0 and (want[1] < 0 if protocol == 2.0 else want[1] & 1024)
+            assert _spin_commanding(ros_node, pub, efforts, lambda: _goals(emu, protocol) == want)
+            # and the motors move the way the joints were told (direction applied twice)
+            th0 = [emu.motor_state(i)[0] for i in (1, 2, 3)]
+            _spin_commanding(ros_node, pub, efforts, lambda: False, timeout=0.3)
+            moved = [emu.motor_state(i)[0] - th0[k] for k, i in enumerate((1, 2, 3))]
+            assert moved[0] > 0 and moved[1] < 0 and moved[2] > 0
+            q_moved = js[-1].position[1] - m.position[1]
+            assert q_moved > 0               # joint 2 moves positive despite direction -1
+
+            # --- malformed commands are rejected and counted; goals keep the last good value
+            # (COMMAND QoS is depth 1: give each message time to be taken)
+            for data in ([1.0, 2.0], [float('nan'), 0.0, 0.0]):
+                bad = Float64MultiArray()
+                bad.data = data
+                pub.publish(bad)
+                ros_node.spin_for(0.1)
+                _spin_commanding(ros_node, pub, efforts, lambda: False, timeout=0.1)
+            assert _goals(emu, protocol) == want
+
+            # --- command timeout -> zero current
+            assert ros_node.spin_until(lambda: _goals(emu, protocol) == [0, 0, 0], 3.0)
+            assert _torque(emu) == [1, 1, 1]
+
+            # --- emergency stop: torque off, commands ignored; release: torque on, zero
+            estop.publish(Bool(data=True))
+            assert _spin_commanding(ros_node, pub, efforts, lambda: _torque(emu) == [0, 0, 0])
+            _spin_commanding(ros_node, pub, efforts, lambda: False, timeout=0.3)
+            assert _goals(emu, protocol) == [0, 0, 0] and _torque(emu) == [0, 0, 0]
+            estop.publish(Bool(data=False))
+            assert ros_node.spin_until(lambda: _torque(emu) == [1, 1, 1], 5.0)
+            assert _goals(emu, protocol) == [0, 0, 0]
+            assert _spin_commanding(ros_node, pub, efforts, lambda: _goals(emu, protocol) == want)
+
+            ros_node.spin_until(lambda: _diag_values(diags, 'command')[1].get(
+                '/arm_controller/commands rejected') == '2', 3.0)
+            _st, values = _diag_values(diags, 'command')
+            assert values.get('/arm_controller/commands rejected') == '2', values
+
+            # --- SIGINT -> torque off in the servos, clean exit
+            assert node.stop() == 0, node.output
+            assert _torque(emu) == [0, 0, 0]
+            assert _goals(emu, protocol) == [0, 0, 0]
+    finally:
+        emu.stop()
+
+
+@pytest.mark.parametrize('protocol', [2.0, 1.0])
+def test_hardware_error_reboot_and_bad_replies(tmp_path, ros_node, protocol):
+    emu, link = _start(tmp_path, protocol)
+    try:
+        js = ros_node.subscribe(JointState, '/joint_states')
+        diags = ros_node.subscribe(DiagnosticArray, '/diagnostics')
+        pub = ros_node.publisher(Float64MultiArray, '/arm_controller/commands')
+        cli = ros_node.node.create_client(Trigger, '/dynamixel_arm_driver/reboot')
+        with NodeProcess(MODULE, _params(link, protocol)) as node:
+            assert ros_node.spin_until(lambda: len(js) > 5, 20.0), node.output
+
+            # dropped and corrupted replies are counted, the node goes on publishing
+            emu.drop_replies(1, 5)
+            emu.corrupt_replies(2, 4)
+            n0 = len(js)
+            assert ros_node.spin_until(
+                lambda: int(_diag_values(diags, '(ID 1)')[1].get('timeouts', 0)) >= 5
+                and int(_diag_values(diags, '(ID 2)')[1].get('corrupt replies', 0)) >= 4,
+                6.0)
+            assert ros_node.spin_until(lambda: len(js) > n0 + 20, 5.0)
+            assert node.running()
+
+            # hardware error: torque off in that servo, reported; the others keep working
+            efforts = [0.5, 0.5, 0.5]
+            emu.raise_hardware_error(3, 0x20)
+            assert ros_node.spin_until(
+                lambda: (_diag_values(diags, '(ID 3)')[0] is not None
+                         and _diag_values(diags, '(ID 3)')[0].level == DiagnosticStatus.ERROR),
+                5.0)
+            st, values = _diag_values(diags, '(ID 3)')
+            assert 'overload' in st.message
+            if protocol == 2.0:
+                assert emu.read_item(3, 'torque_enable') == 0
+            else:
+                assert emu.read_item(3, 'torque_limit') == 0
+            want = [_expected_goal(protocol, k, e) for k, e in enumerate(efforts)]
+            assert _spin_commanding(ros_node, pub, efforts,
+                                    lambda: _goals(emu, protocol)[:2] == want[:2])
+            assert _goals(emu, protocol)[2] == 0
+
+            # the documented recovery, only when asked
+            assert cli.wait_for_service(timeout_sec=5.0)
+            fut = cli.call_async(Trigger.Request())
+            assert ros_node.spin_until(fut.done, 12.0)
+            assert fut.result().success, fut.result().message
+            assert '3' in fut.result().message
+            if protocol == 2.0:
+                assert emu.read_item(3, 'hardware_error_status') == 0
+                assert emu.read_item(3, 'operating_mode') == 0
+            else:
+                assert emu.read_item(3, 'torque_limit') == 1023
+            assert emu.servos[3].status_error() == 0
+            assert emu.read_item(3, 'torque_enable') == 1
+            assert _spin_commanding(ros_node, pub, efforts, lambda: _goals(emu, protocol) == want)
+            assert node.stop() == 0, node.output
+    finally:
+        emu.stop()
+
+
+def test_unplug_replug_and_servo_power_cycle(tmp_path, ros_node):
+    protocol = 2.0
+    emu, link = _start(tmp_path, protocol)
+    try:
+        js = ros_node.subscribe(JointState, '/joint_states')
+        diags = ros_node.subscribe(DiagnosticArray, '/diagnostics')
+        pub = ros_node.publisher(Float64MultiArray, '/arm_controller/commands')
+        torque_cli = ros_node.node.create_client(SetBool, '/dynamixel_arm_driver/set_torque')
+        with NodeProcess(MODULE, _params(link, protocol)) as node:
+            assert ros_node.spin_until(lambda: len(js) > 5, 20.0), node.output
+            efforts = [0.3, 0.3, 0.3]
+            want = [_expected_goal(protocol, k, e) for k, e in enumerate(efforts)]
+            assert _spin_commanding(ros_node, pub, efforts, lambda: _goals(emu, protocol) == want)
+
+            emu.unplug()
+            assert ros_node.spin_until(
+                lambda: (_diag_values(diags, ': bus')[0] is not None
+                         and _diag_values(diags, ': bus')[0].level == DiagnosticStatus.ERROR),
+                6.0)
+            assert 'disconnected' in _diag_values(diags, ': bus')[0].message
+            # the servos' own Bus Watchdog stopped them while the bus was silent
+            assert ros_node.spin_until(lambda: emu.read_item(1, 'bus_watchdog') == -1, 3.0)
+            assert emu.motor_state(1)[2] == 0.0              # no current while tripped
+            n0 = len(js)
+            emu.replug()
+            assert ros_node.spin_until(lambda: len(js) > n0 + 10, 10.0), node.output
+            assert ros_node.spin_until(
+                lambda: int(_diag_values(diags, ': bus')[1].get('reconnects', 0)) >= 1, 5.0)
+            assert _torque(emu) == [1, 1, 1]
+            assert [emu.read_item(i, 'bus_watchdog') for i in (1, 2, 3)] == [25, 25, 25]
+            assert _goals(emu, protocol) == [0, 0, 0]        # zero until a new command
+            assert _spin_commanding(ros_node, pub, efforts, lambda: _goals(emu, protocol) == want)
+
+            # one servo loses power: detected (torque found off), re-initialised
+            emu.power_cycle(2)
+            assert _spin_commanding(ros_node, pub, efforts,
+                                    lambda: emu.read_item(2, 'torque_enable') == 1
+                                    and emu.read_item(2, 'operating_mode') == 0
+                                    and _goals(emu, protocol) == want)
+
+            # torque service
+            assert torque_cli.wait_for_service(timeout_sec=5.0)
+            fut = torque_cli.call_async(SetBool.Request(data=False))
+            assert ros_node.spin_until(fut.done, 5.0) and fut.result().success
+            assert _torque(emu) == [0, 0, 0]
+            fut = torque_cli.call_async(SetBool.Request(data=True))
+            assert ros_node.spin_until(fut.done, 5.0) and fut.result().success
+            assert _torque(emu) == [1, 1, 1]
+            assert node.stop() == 0, node.output
+            assert _torque(emu) == [0, 0, 0]
+    finally:
+        emu.stop()
+
+
+def test_on_shutdown_hold(tmp_path, ros_node):
+    emu, link = _start(tmp_path, 2.0, initial_positions={1: 0.5, 2: -1.0, 3: 2.0})
+    try:
+        js = ros_node.subscribe(JointState, '/joint_states')
+        with NodeProcess(MODULE, _params(link, 2.0, on_shutdown='hold')) as node:
+            assert ros_node.spin_until(lambda: len(js) > 5, 20.0), node.output
+            assert node.stop() == 0, node.output
+        for i in (1, 2, 3):
+            assert emu.read_item(i, 'torque_enable') == 1
+            assert emu.read_item(i, 'operating_mode') == 5
+            assert emu.read_item(i, 'bus_watchdog') == 0
+            assert emu.read_item(i, 'goal_position') == emu.read_item(i, 'present_position')
+    finally:
+        emu.stop()
+
+
+def test_startup_failures_name_the_problem(tmp_path):
+    emu, link = _start(tmp_path, 2.0)
+    try:
+        with NodeProcess(MODULE, _params(link, 2.0, ids=[1, 2, 7], connect_timeout=0.0)) as n:
+            assert n.wait(20.0) == 2
+            assert 'servo ID 7' in n.output and 'no reply to PING' in n.output, n.output
+        assert _torque(emu) == [0, 0, 0]
+        with NodeProcess(MODULE, _params(link, 2.0, directions=[1, 2, 1])) as n:
+            assert n.wait(20.0) == 2
+            assert "'directions'" in n.output, n.output
+    finally:
+        emu.stop()
+    emu, link = _start(tmp_path, 2.0, model_number=1020)
+    try:
+        with NodeProcess(MODULE, _params(link, 2.0, connect_timeout=0.0)) as n:
+            assert n.wait(20.0) == 2
+            assert 'servo ID 1' in n.output and 'model number 1020' in n.output, n.output
+    finally:
+        emu.stop()
+
+
+def test_same_joint_names_as_the_urdf(tmp_path, ros_node):
+    """Interchangeable with pybullet_sim: the URDF's arm joints, all JointState arrays."""
+    root = ET.parse(share_file('urdf', 'vdc_mobile_manipulator.urdf')).getroot()
+    arm = [j.get('name') for j in root.iter('joint')
+           if j.get('type') == 'revolute' and j.get('name').startswith('arm_')]
+    emu, link = _start(tmp_path, 2.0)
+    try:
+        js = ros_node.subscribe(JointState, '/joint_states')
+        with NodeProcess(MODULE, _params(link, 2.0, joints=arm)) as node:
+            assert ros_node.spin_until(lambda: len(js) > 3, 20.0), node.output
+            m = js[-1]
+            assert list(m.name) == arm == JOINTS
+            assert len(m.position) == len(m.velocity) == len(m.effort) == len(arm)
+            assert m.header.stamp.sec > 0
+            assert node.stop() == 0
+    finally:
+        emu.stop()
