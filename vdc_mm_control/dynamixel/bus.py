@@ -95,6 +95,8 @@ class BusConfig:
         startup_margin_ms: the same for start-up and service transactions (ms).
         retries: attempts per start-up/service transaction before giving up.
         low_latency: ask pyserial for ASYNC_LOW_LATENCY (FTDI: 1 ms timer) when supported.
+        fast_sync_read: P2 FAST SYNC READ (0x8A, one reply packet) instead of SYNC READ;
+            probed at start-up, falls back to SYNC READ if the servos do not answer it.
     """
 
     port: str
@@ -108,6 +110,7 @@ class BusConfig:
     startup_margin_ms: float = 20.0
     retries: int = 3
     low_latency: bool = True
+    fast_sync_read: bool = False
 
 
 @dataclass
@@ -183,6 +186,7 @@ class DynamixelBus:
         self.goal_item = ct.item(config.protocol, 'goal_current' if self.p2 else 'goal_torque')
         self.last_cycle_read_s = 0.0
         self.last_cycle_write_s = 0.0
+        self.fast = False               # FAST SYNC READ in use (after a successful probe)
 
     # --- port -------------------------------------------------------------------------------
     def open(self) -> None:  # noqa: A003 - the natural name for a port
@@ -311,6 +315,12 @@ class DynamixelBus:
         for i in self.ids:
             self.initialise_servo(i, torque_on)
         self._make_groups()
+        self.fast = False
+        if self.p2 and self.cfg.fast_sync_read:
+            self.fast = True
+            samples = self.read_all()
+            if not all(x.ok for x in samples.values()):
+                self.fast = False       # UNVERIFIED on MX(2.0) firmware: fall back
         return self.info
 
     def initialise_servo(self, dxl_id: int, torque_on: bool = True) -> ServoInfo:
@@ -473,7 +483,9 @@ class DynamixelBus:
             self._make_groups()
         t0 = time.perf_counter()
         try:
-            if self.p2:
+            if self.p2 and self.fast:
+                rc = self._read_group.fastSyncReadTxPacket()
+            elif self.p2:
                 rc = self._read_group.txPacket()
             else:
                 g = self._read_group
@@ -481,7 +493,7 @@ class DynamixelBus:
             if rc != sdk.COMM_SUCCESS:
                 raise BusError(f'{self.cfg.port}: read instruction not sent: '
                                f'{self._result_text(rc)}')
-            samples = self._receive()
+            samples = self._receive_fast() if self.fast else self._receive()
         except IO_ERRORS as exc:
             raise PortLost(f'{self.cfg.port}: {exc}') from exc
         finally:
@@ -496,6 +508,38 @@ class DynamixelBus:
         rdt_ms = self.cfg.return_delay_time * 0.002 + 0.1
         return port.tx_time_per_byte * per * n + n * rdt_ms + 2.0 * port.latency_ms \
             + self.cfg.timeout_margin_ms
+
+    def _wait_readable(self, deadline: float) -> None:
+        port = self.port
+        if port.ser.in_waiting == 0:
+            rem = deadline - time.monotonic()
+            if rem > 0.0:
+                select.select([port.ser.fileno()], [], [], rem)   # without holding the GIL
+
+    def _receive_fast(self) -> Dict[int, ServoSample]:
+        port = self.port
+        n, size = len(self.ids), self._read_len + 4
+        budget = (port.tx_time_per_byte * (8 + n * size) + self.cfg.return_delay_time * 0.002
+                  + 0.1 + 2.0 * port.latency_ms + self.cfg.timeout_margin_ms)
+        self._wait_readable(time.monotonic() + budget / 1000.0)
+        port.setPacketTimeoutMillis(budget)
+        data, rc, _err = self.ph.fastSyncReadRx(port, sdk.BROADCAST_ID, n * size)
+        samples = {i: ServoSample(result='timeout' if rc == sdk.COMM_RX_TIMEOUT else 'corrupt')
+                   for i in self.ids}
+        if rc != sdk.COMM_SUCCESS or len(data) < n * size:
+            for i in self.ids:
+                if rc == sdk.COMM_RX_TIMEOUT:
+                    self.counters[i].timeout += 1
+                else:
+                    self.counters[i].corrupt += 1
+            return samples
+        for k in range(n):
+            err, dxl_id = data[k * size], data[k * size + 1]
+            if dxl_id in samples:
+                block = data[k * size + 2:k * size + 2 + self._read_len]
+                samples[dxl_id] = self._decode(dxl_id, block, err)
+                self.counters[dxl_id].ok += 1
+        return samples
 
     def _receive(self) -> Dict[int, ServoSample]:
         port = self.port

@@ -107,6 +107,8 @@ SPECS = (
               'declared lost and re-initialised', min=1, max=100000),
     ParamSpec('packet_timeout_margin', 5.0, 'added to each cyclic reply timeout [ms]',
               min=0.1, max=100.0, read_only=True),
+    ParamSpec('fast_sync_read', False, 'P2: use FAST SYNC READ (one reply packet; support on '
+              'MX(2.0) firmware unverified, probed at start-up with fallback)', read_only=True),
     ParamSpec('latency_timer', 1.0, 'adapter latency assumed when sysfs does not show it [ms]',
               min=0.0, max=255.0, read_only=True),
 )
@@ -433,7 +435,8 @@ class DynamixelArmDriver(Node):
                         ids=self.ids, return_delay_time=p['return_delay_time'],
                         watchdog=p['watchdog'] if p['protocol_version'] >= 2.0 else 0.0,
                         latency_ms=p['latency_timer'],
-                        timeout_margin_ms=p['packet_timeout_margin'])
+                        timeout_margin_ms=p['packet_timeout_margin'],
+                        fast_sync_read=p['fast_sync_read'])
         self.bus = DynamixelBus(cfg)
         self.scalings: Dict[int, JointScaling] = {}
         self._connect_first(p['connect_timeout'])
@@ -612,6 +615,8 @@ class DynamixelArmDriver(Node):
             'latency timer [ms]': (self.bus.latency_timer if self.bus.latency_timer is not None
                                    else 'not readable (no USB serial sysfs entry)'),
             'low latency mode': self.bus.low_latency_set,
+            'read instruction': ('FAST SYNC READ' if self.bus.fast else
+                                 'SYNC READ' if self.bus.p2 else 'BULK READ'),
             'last error': lp.last_error or '-',
         }
         if not lp.connected:
