@@ -1,0 +1,184 @@
+"""
+Wheel-base link: command-to-telemetry latency and throughput at 57600 and 115200 baud.
+
+The MCU emulator runs as a separate process (``python -m vdc_mm_control.wheel_base.emulator``)
+and paces every byte at the baud rate (10 bit times per byte), so the numbers include the real
+serialisation time; the host side is :class:`~vdc_mm_control.wheel_base.link.SerialLink` on real
+pyserial. No radio latency is modelled. Measured:
+
+* latency: SET_CURRENT written (50 Hz) until the first TELEMETRY whose ``last_seq`` is that
+  command's seq arrives; bounds from the frame sizes: min = command frame + telemetry frame
+  (+ up to one 1 ms tick), mean = min + period / 2 + 0.5 ms, max = min + period + 1 ms;
+* telemetry throughput at the default 10 ms period and at 2 ms (faster than the line can carry
+  at either rate), against the line capacity ``baud / 10 / 37`` frames/s;
+* command throughput: SET_CURRENT written as fast as possible, accepted commands per second
+  (from ``last_seq``) against ``baud / 10 / 10``.
+
+Run: ``.venv/bin/python benchmarks/bench_wheel_base_link.py``.
+"""
+
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from vdc_mm_control.wheel_base import protocol as p
+from vdc_mm_control.wheel_base.link import SerialLink
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class Probe:
+    """Host side: records every frame with its receive time."""
+
+    def __init__(self, port: str, baud: int) -> None:
+        self.frames = []
+        self.link = SerialLink(port, baud, on_frame=self._on, reconnect_period=0.05)
+        self.link.start()
+        self.wait(lambda: self.link.connected, 5.0)
+
+    def _on(self, frame, rx, _stamp) -> None:
+        self.frames.append((rx, frame))
+
+    def wait(self, pred, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            time.sleep(0.001)
+        return pred()
+
+    def request(self, msg) -> None:
+        for _ in range(20):
+            n = len(self.frames)
+            seq = self.link.send(msg)
+            if self.wait(lambda: any(
+                    isinstance(f.msg, (p.Ack, p.HelloReply)) and
+                    (isinstance(f.msg, p.HelloReply) or f.msg.acked_seq == seq)
+                    for _, f in self.frames[n:]), 0.2):
+                return
+        raise RuntimeError(f'no answer to {msg}')
+
+    def telemetry(self, since: int = 0):
+        return [(t, f.msg) for t, f in self.frames[since:] if isinstance(f.msg, p.Telemetry)]
+
+
+def percentile(values, q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+
+
+def run_case(baud: int, n_latency: int = 200) -> dict:
+    link = os.path.join(tempfile.mkdtemp(prefix='wb_bench_'), 'ttyBASE')
+    emu = subprocess.Popen([sys.executable, '-m', 'vdc_mm_control.wheel_base.emulator',
+                            '--link', link, '--baud', str(baud)], cwd=REPO,
+                           stdout=subprocess.PIPE, text=True,
+                           env={**os.environ, 'PYTHONPATH': REPO})
+    try:
+        emu.stdout.readline()
+        host = Probe(link, baud)
+        try:
+            return measure(host, baud, n_latency)
+        finally:
+            host.link.stop()
+    finally:
+        emu.terminate()
+        emu.wait(5.0)
+
+
+def measure(host: Probe, baud: int, n_latency: int) -> dict:
+    byte = 10.0 / baud
+    t_cmd = p.wire_size(p.SetCurrent) * byte
+    t_tel = p.wire_size(p.Telemetry) * byte
+    period = 0.010
+    host.request(p.Hello())
+    host.request(p.SetMode(p.Mode.CURRENT))
+    time.sleep(0.1)
+    # Latency
+    lat = []
+    for k in range(n_latency):
+        n = len(host.frames)
+        t0 = time.monotonic()
+        seq = host.link.send(p.SetCurrent(50 + k % 50, 50))
+        host.wait(lambda: any(m.last_seq == seq for _, m in host.telemetry(n)), 0.2)
+        hit = [t for t, m in host.telemetry(n) if m.last_seq == seq]
+        if hit:
+            lat.append(hit[0] - t0)
+        time.sleep(max(0.0, 0.02 - (time.monotonic() - t0)))
+    # Telemetry throughput, default period
+    n0 = len(host.frames)
+    time.sleep(2.0)
+    tel = host.telemetry(n0)
+    rate_default = (len(tel) - 1) / (tel[-1][0] - tel[0][0])
+    # Telemetry throughput, 2 ms period (line-limited)
+    host.request(p.SetConfig(250, 3000, 2))
+    time.sleep(0.2)
+    n0 = len(host.frames)
+    time.sleep(2.0)
+    tel = host.telemetry(n0)
+    rate_fast = (len(tel) - 1) / (tel[-1][0] - tel[0][0])
+    host.request(p.SetConfig(250, 3000, 10))
+    # Command throughput: write back-to-back for 1 s at twice the line rate (the watchdog
+    # tripped while no commands came: enable again first).
+    host.request(p.SetMode(p.Mode.CURRENT))
+    time.sleep(0.02)
+    n0 = len(host.frames)
+    cmd_bound = baud / 10.0 / p.wire_size(p.SetCurrent)
+    t_end = time.monotonic() + 1.0
+    while time.monotonic() < t_end:
+        for _ in range(4):
+            host.link.send(p.SetCurrent(60, 60))
+        time.sleep(4.0 / (2 * cmd_bound))
+    time.sleep(1.5)  # the emulator drains its paced RX backlog
+    tel = host.telemetry(n0)
+    accepted = 0
+    first_t = last_t = None
+    for (t_a, a), (t_b, b) in zip(tel, tel[1:]):
+        d = (b.last_seq - a.last_seq) & 0xFF
+        if d:
+            accepted += d
+            first_t = t_a if first_t is None else first_t
+            last_t = t_b
+    cmd_rate = accepted / (last_t - first_t) if accepted else 0.0
+    host.request(p.SetMode(p.Mode.DISABLED))
+    return {
+        'baud': baud, 'n': len(lat), 'lost': n_latency - len(lat),
+        'lat_min': min(lat), 'lat_p50': statistics.median(lat),
+        'lat_mean': statistics.mean(lat), 'lat_p99': percentile(lat, 0.99),
+        'lat_max': max(lat),
+        'bound_min': t_cmd + t_tel, 'bound_mean': t_cmd + t_tel + period / 2 + 0.0005,
+        'bound_max': t_cmd + t_tel + period + 0.001,
+        'rate_default': rate_default, 'rate_fast': rate_fast,
+        'tel_bound': baud / 10.0 / p.wire_size(p.Telemetry),
+        'cmd_rate': cmd_rate, 'cmd_bound': cmd_bound,
+        'load_100hz': 100 * p.wire_size(p.Telemetry) / (baud / 10.0),
+    }
+
+
+def main() -> None:
+    """Run both baud rates and print the tables."""
+    rows = [run_case(b) for b in (57600, 115200)]
+    print('\nCommand-to-telemetry latency (SET_CURRENT -> TELEMETRY with its last_seq), '
+          '10 ms telemetry period [ms]')
+    print('| baud | samples | min | p50 | mean | p99 | max | bound min | bound mean | bound max |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for r in rows:
+        ms = {k: v * 1e3 for k, v in r.items() if k.startswith(('lat_', 'bound_'))}
+        print(f"| {r['baud']} | {r['n']} (+{r['lost']} lost) | {ms['lat_min']:.2f} | "
+              f"{ms['lat_p50']:.2f} | {ms['lat_mean']:.2f} | {ms['lat_p99']:.2f} | "
+              f"{ms['lat_max']:.2f} | {ms['bound_min']:.2f} | {ms['bound_mean']:.2f} | "
+              f"{ms['bound_max']:.2f} |")
+    print('\nThroughput')
+    print('| baud | telemetry @10 ms [Hz] | line load @100 Hz | telemetry @2 ms [Hz] | '
+          'line bound [Hz] | commands accepted [1/s] | command bound [1/s] |')
+    print('|---|---|---|---|---|---|---|')
+    for r in rows:
+        print(f"| {r['baud']} | {r['rate_default']:.1f} | {r['load_100hz']:.0%} | "
+              f"{r['rate_fast']:.1f} | {r['tel_bound']:.1f} | {r['cmd_rate']:.0f} | "
+              f"{r['cmd_bound']:.0f} |")
+
+
+if __name__ == '__main__':
+    main()
