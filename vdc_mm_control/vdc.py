@@ -248,17 +248,17 @@ class VdcController:
         enabled (frozen in a saturated step when effort_limits were given). Raises ValueError
         on wrong lengths or a non-finite result (estimates untouched).
         """
-        ql = self._as_list(q, 'q')
-        qdl = self._as_list(qd, 'qd')
-        qdes = self._as_list(q_d, 'q_d')
-        qdd_des = self._as_list(qd_d, 'qd_d')
-        acc = self._as_list(qdd_d, 'qdd_d')
-        lam = self._lam
-        qdr = [qdd_des[i] + lam[i] * (qdes[i] - ql[i]) for i in range(self.n)]
-        qddr = [acc[i] + lam[i] * (qdd_des[i] - qdl[i]) for i in range(self.n)]
+        as_list = self._as_list
+        ql = as_list(q, 'q')
+        qdl = as_list(qd, 'qd')
+        qdes = as_list(q_d, 'q_d')
+        vdes = as_list(qd_d, 'qd_d')
+        acc = as_list(qdd_d, 'qdd_d')
+        qdr = [a + lm * (b - c) for a, lm, b, c in zip(vdes, self._lam, qdes, ql)]
+        qddr = [a + lm * (b - c) for a, lm, b, c in zip(acc, self._lam, vdes, qdl)]
         sl = [] if self.adaptation_enabled else None
         tau, sl = self._kernel(ql, qdl, qdr, qddr, sl, None)
-        if not math.isfinite(math.fsum(tau)):
+        if not math.isfinite(sum(tau)):
             raise ValueError('non-finite torque (check the inputs for NaN/inf)')
         sat = False
         lim = self.effort_limits
@@ -317,6 +317,8 @@ class VdcController:
         states = [None] * n
         geo = [None] * n
         acc = [None] * n
+        bodies = self._bodies
+        wrench = _wrench
         mobile = self._jw is not None
         if mobile:
             (j00, j01, j10, j11, j20, j21, j30, j31, j40, j41, j50, j51) = self._jw
@@ -343,7 +345,7 @@ class VdcController:
             facc = [0.0] * 6
         # ---------------- forward recursion (parents before children)
         for k in range(n):
-            (kind, parent, am, bm, cm, extra, axis, kb, _, o, _) = self._bodies[k]
+            (kind, parent, am, bm, cm, extra, axis, kb, _, o, _) = bodies[k]
             (vx, vy, vz, rx, ry, rz, ex, ey, ez, ux, uy, uz,
              ax, ay, az, lx, ly, lz, pgx, pgy, pgz) = root if parent < 0 else states[parent]
             qk = q[k]
@@ -437,7 +439,7 @@ class VdcController:
                   cax, cay, caz, clx, cly, clz, cgx, cgy, cgz)
             states[k] = st
             geo[k] = (R00, R01, R02, R10, R11, R12, R20, R21, R22, tx, ty, tz)
-            f = _wrench(th, o, cvx, cvy, cvz, crx, cry, crz, cax, cay, caz, clx, cly, clz,
+            f = wrench(th, o, cvx, cvy, cvz, crx, cry, crz, cax, cay, caz, clx, cly, clz,
                         cgx, cgy, cgz, cex, cey, cez, cux, cuy, cuz, sl)
             acc[k] = [f[0] + kb[0] * cex, f[1] + kb[1] * cey, f[2] + kb[2] * cez,
                       f[3] + kb[3] * cux, f[4] + kb[4] * cuy, f[5] + kb[5] * cuz]
@@ -448,7 +450,7 @@ class VdcController:
         sa = [] if sl is not None else None
         eps = self._eps
         for k in range(n - 1, -1, -1):
-            (kind, parent, _, _, _, _, axis, _, ka, _, oa) = self._bodies[k]
+            (kind, parent, _, _, _, _, axis, _, ka, _, oa) = bodies[k]
             fx, fy, fz, mx, my, mz = acc[k]
             zx, zy, zz = axis
             if kind == 0:

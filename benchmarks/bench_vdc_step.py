@@ -1,0 +1,90 @@
+"""
+Time per control step of the VDC core against pin.rnea and the computed-torque baseline.
+
+Prints a table: median and p99 per call [us] of VdcController.update (adaptation on) for the
+default robot and generated fixed-base chains of 3..48 joints (mixed axes, non-DH origins, a
+zero-mass link, a fixed payload), beside pin.rnea and ComputedTorqueController.update on the
+same models, plus us per joint. Run: .venv/bin/python benchmarks/bench_vdc_step.py [--calls N]
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, '..'))
+sys.path.insert(0, os.path.join(HERE, '..', 'test'))
+
+from urdf_factory import serial_arm_urdf, write_urdf  # noqa: E402
+from vdc_mm_control.baselines import ComputedTorqueController  # noqa: E402
+from vdc_mm_control.model import RobotModel  # noqa: E402
+from vdc_mm_control.vdc import VdcController  # noqa: E402
+
+URDF = os.path.join(HERE, '..', 'urdf', 'vdc_mobile_manipulator.urdf')
+
+
+def timeit(fn, calls: int) -> np.ndarray:
+    """Return per-call times [us] of fn() over `calls` calls (after a warm-up)."""
+    for _ in range(min(200, calls)):
+        fn()
+    out = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        t0 = clock()
+        fn()
+        out[i] = clock() - t0
+    return out / 1e3
+
+
+def models():
+    """Yield (name, RobotModel)."""
+    yield 'default (2 wheels + 3 arm)', RobotModel.from_urdf(URDF)
+    for n in (3, 6, 12, 24, 48):
+        path = write_urdf(serial_arm_urdf(n, seed=n, zero_mass=(1,)))
+        yield f'fixed chain {n}', RobotModel.from_urdf(
+            path, base='fixed', wheel_joints=[], arm_joints=[f'arm_joint_{i}' for i in
+                                                             range(1, n + 1)],
+            ee_frame='arm_ee_link')
+
+
+def main() -> None:
+    """Run the benchmark and print the table."""
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    ap.add_argument('--calls', type=int, default=3000)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    header = (f"{'model':28s} {'n':>3s} {'VDC med':>8s} {'VDC p99':>8s} {'VDC min':>8s} "
+              f"{'us/jnt':>7s} "
+              f"{'ID med':>7s} {'rnea med':>8s} {'CT med':>8s} {'CT p99':>8s}")
+    print(header)
+    print('-' * len(header))
+    for name, m in models():
+        n = m.n_joints
+        vdc = VdcController(m)
+        q = rng.uniform(-1, 1, n)
+        qd = rng.uniform(-1, 1, n)
+        q_d, qd_d, qdd_d = q + 0.01, qd + 0.02, rng.uniform(-1, 1, n)
+        t_vdc = timeit(lambda: vdc.update(q, qd, q_d, qd_d, qdd_d, 0.015), args.calls)
+        t_id = timeit(lambda: vdc.inverse_dynamics(q, qd, qdd_d), args.calls)
+        data = m.pin_model.createData()
+        pq = m.pin_configuration(q)
+        v = m.pin_velocity(qd)
+        a = m.selection @ qdd_d
+        t_rnea = timeit(lambda: pin.rnea(m.pin_model, data, pq, v, a), args.calls)
+        ct = ComputedTorqueController(m)
+        t_ct = timeit(lambda: ct.update(q, qd, q_d, qd_d, qdd_d, 0.015), args.calls)
+        med = np.median(t_vdc)
+        print(f'{name:28s} {n:3d} {med:8.1f} {np.percentile(t_vdc, 99):8.1f} '
+              f'{t_vdc.min():8.1f} {med / n:7.1f} '
+              f'{np.median(t_id):7.1f} {np.median(t_rnea):8.2f} {np.median(t_ct):8.1f} '
+              f'{np.percentile(t_ct, 99):8.1f}')
+    print('\ntimes in microseconds per call; VDC = VdcController.update (adaptation on), '
+          'ID = inverse_dynamics, CT = ComputedTorqueController.update; us/jnt = VDC med / n')
+
+
+if __name__ == '__main__':
+    main()
