@@ -440,7 +440,7 @@ class VdcController:
             states[k] = st
             geo[k] = (R00, R01, R02, R10, R11, R12, R20, R21, R22, tx, ty, tz)
             f = wrench(th, o, cvx, cvy, cvz, crx, cry, crz, cax, cay, caz, clx, cly, clz,
-                        cgx, cgy, cgz, cex, cey, cez, cux, cuy, cuz, sl)
+                       cgx, cgy, cgz, cex, cey, cez, cux, cuy, cuz, sl)
             acc[k] = [f[0] + kb[0] * cex, f[1] + kb[1] * cey, f[2] + kb[2] * cez,
                       f[3] + kb[3] * cux, f[4] + kb[4] * cuy, f[5] + kb[5] * cuz]
             if rec is not None:
