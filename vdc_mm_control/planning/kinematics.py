@@ -22,7 +22,16 @@ from vdc_mm_control.planning.errors import PlanningError
 
 
 class KinematicsError(PlanningError):
-    """The URDF and the joint/frame names do not describe a supported robot."""
+    """
+    The URDF and the joint/frame names do not describe a supported robot.
+
+    ``param`` names the configuration entry at fault (robot_description_file, wheel_joints,
+    arm_joints, ee_frame, wheel_radius).
+    """
+
+    def __init__(self, message: str, param: str = 'arm_joints') -> None:
+        super().__init__(message)
+        self.param = param
 
 
 @dataclass(frozen=True)
@@ -106,26 +115,29 @@ class MobileManipulatorKinematics:
         try:
             full = pin.buildModelFromUrdf(urdf_path)
         except Exception as exc:  # noqa: B902 - pinocchio raises plain RuntimeError/ValueError
-            raise KinematicsError(f'cannot load URDF {urdf_path!r}: {exc}') from None
+            raise KinematicsError(f'cannot load URDF {urdf_path!r}: {exc}',
+                                  'robot_description_file') from None
         self.wheel_joints = list(wheel_joints)
         self.arm_joints = list(arm_joints)
         self.ee_frame = ee_frame
         if len(self.wheel_joints) not in (0, 2):
             raise KinematicsError(
-                f'wheel_joints: need 2 (right, left) or 0 (fixed base), got {self.wheel_joints}')
+                f'wheel_joints: need 2 (right, left) or 0 (fixed base), got {self.wheel_joints}',
+                'wheel_joints')
         if not self.arm_joints:
             raise KinematicsError('arm_joints: empty')
         for name in self.wheel_joints + self.arm_joints:
+            param = 'wheel_joints' if name in self.wheel_joints else 'arm_joints'
             if not full.existJointName(name):
-                raise KinematicsError(f'joint {name!r} not in the URDF')
+                raise KinematicsError(f'joint {name!r} not in the URDF', param)
             j = full.joints[full.getJointId(name)]
             if j.nv != 1:
-                raise KinematicsError(f'joint {name!r} has {j.nv} DOF; only 1-DOF joints')
+                raise KinematicsError(f'joint {name!r} has {j.nv} DOF; only 1-DOF joints', param)
         if len(set(self.wheel_joints + self.arm_joints)) != len(self.wheel_joints) + len(
                 self.arm_joints):
             raise KinematicsError('wheel_joints/arm_joints: a joint is listed twice')
         if not full.existFrame(ee_frame):
-            raise KinematicsError(f'ee_frame {ee_frame!r} not in the URDF')
+            raise KinematicsError(f'ee_frame {ee_frame!r} not in the URDF', 'ee_frame')
         self._check_chain(full)
         self.base = self._base_geometry(full, urdf_path, wheel_radius) if self.wheel_joints \
             else None
@@ -182,9 +194,11 @@ class MobileManipulatorKinematics:
                     f'arm joint {name!r} does not move ee_frame {self.ee_frame!r}')
         for name in self.wheel_joints:
             if name in ancestors:
-                raise KinematicsError(f'wheel joint {name!r} carries the end effector')
+                raise KinematicsError(f'wheel joint {name!r} carries the end effector',
+                                      'wheel_joints')
             if full.parents[full.getJointId(name)] != 0:
-                raise KinematicsError(f'wheel joint {name!r} must be attached to the base link')
+                raise KinematicsError(f'wheel joint {name!r} must be attached to the base link',
+                                      'wheel_joints')
 
     def _base_geometry(self, full: pin.Model, path: str,
                        wheel_radius: Optional[float]) -> DiffDriveGeometry:
@@ -197,7 +211,8 @@ class MobileManipulatorKinematics:
             placement = full.jointPlacements[jid]
             axis = placement.rotation @ _joint_axis(full.joints[jid])
             if abs(axis[1]) < 0.99:
-                raise KinematicsError(f'wheel joint {name!r}: axis {axis} is not lateral (y)')
+                raise KinematicsError(f'wheel joint {name!r}: axis {axis} is not lateral (y)',
+                                      'wheel_joints')
             # positive rotation about +y rolls forward: (axis x z)_x = axis_y
             signs.append(float(np.sign(axis[1])))
             xs.append(placement.translation[0])
@@ -205,7 +220,8 @@ class MobileManipulatorKinematics:
             zs.append(placement.translation[2])
         if not ys[0] < ys[1]:
             raise KinematicsError(
-                f'wheel_joints must be (right, left): {self.wheel_joints} have y = {ys}')
+                f'wheel_joints must be (right, left): {self.wheel_joints} have y = {ys}',
+                'wheel_joints')
         return DiffDriveGeometry(
             wheel_radius=float(radius), wheel_y=(float(ys[0]), float(ys[1])),
             wheel_sign=(signs[0], signs[1]), axle=(float(np.mean(xs)), float(np.mean(ys))),
@@ -215,7 +231,8 @@ class MobileManipulatorKinematics:
         try:
             geom = pin.buildGeomFromUrdf(full, path, pin.GeometryType.COLLISION)
         except Exception as exc:  # noqa: B902
-            raise KinematicsError(f'cannot read collision geometry: {exc}; set wheel_radius')
+            raise KinematicsError(f'cannot read collision geometry: {exc}; set wheel_radius',
+                                  'wheel_radius')
         radii = []
         for name in self.wheel_joints:
             jid = full.getJointId(name)
@@ -223,10 +240,10 @@ class MobileManipulatorKinematics:
                      if g.parentJoint == jid and hasattr(g.geometry, 'halfLength')]
             if not found:
                 raise KinematicsError(f'wheel joint {name!r}: no collision cylinder; '
-                                      f'set wheel_radius')
+                                      f'set wheel_radius', 'wheel_radius')
             radii.append(found[0])
         if abs(radii[0] - radii[1]) > 1e-9:
-            raise KinematicsError(f'wheel radii differ: {radii}')
+            raise KinematicsError(f'wheel radii differ: {radii}', 'wheel_radius')
         return float(radii[0])
 
     # -- arm --------------------------------------------------------------------------------

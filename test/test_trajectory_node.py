@@ -1,0 +1,185 @@
+"""
+trajectory_node over real DDS: a real node process, a real rclpy probe node in the test.
+
+The probe publishes a fake measured state (JointState + Odometry), receives the joint trajectory
+(transient local: a subscriber created afterwards still gets it) and checks it with Pinocchio
+forward kinematics of the full URDF (the platform pose re-integrated from the wheel angles).
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from node_process import NodeProcess
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from test_planning_ik import ARM, ARM_AT_START_EE, Oracle, P_EF, P_EI, URDF, WHEELS
+from trajectory_msgs.msg import JointTrajectory
+
+from vdc_mm_control.ros_common import qos
+from vdc_mm_control.ros_common.messages import make_joint_state, make_odometry, sec_to_stamp
+
+STAMP = 12.5           # s, the stamp of the fake measured state
+POSE = (0.0, 0.0, 0.0)  # the seed: platform at the origin
+
+
+class Knots:
+    """A received JointTrajectory as arrays (wheels first as published)."""
+
+    def __init__(self, msg):
+        self.names = list(msg.joint_names)
+        self.times = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                               for p in msg.points])
+        self.positions = np.array([p.positions for p in msg.points])
+        self.velocities = np.array([p.velocities for p in msg.points])
+        self.accelerations = np.array([p.accelerations for p in msg.points])
+
+
+def _publish_state(probe, pubs, wheels=(0.0, 0.0), stamp=STAMP):
+    js_pub, odom_pub = pubs
+    st = sec_to_stamp(stamp)
+    names = WHEELS + ARM
+    q = list(wheels) + list(ARM_AT_START_EE)
+    js_pub.publish(make_joint_state(names, q, [0.0] * 5, [0.0] * 5, st))
+    odom_pub.publish(make_odometry(st, POSE[0], POSE[1], POSE[2], 0.0, 0.0))
+
+
+def distinct(bucket):
+    """Distinct trajectories (DDS may deliver a latched sample again to a matching reader)."""
+    out, seen = [], set()
+    for m in bucket:
+        key = (stamp_of(m), len(m.points), tuple(m.points[0].positions),
+               tuple(m.points[-1].positions))
+        if key not in seen:
+            seen.add(key)
+            out.append(m)
+    return out
+
+
+def _wait(probe, bucket, count, pubs=None, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and len(distinct(bucket)) < count:
+        if pubs is not None:
+            _publish_state(probe, pubs)
+        probe.spin_for(0.1)
+    return len(distinct(bucket)) >= count
+
+
+@pytest.fixture(scope='module')
+def oracle():
+    return Oracle(URDF, WHEELS, ARM)
+
+
+def test_trajectory_over_dds(ros_node, oracle):
+    probe = ros_node
+    pubs = (probe.publisher(JointState, '/joint_states', qos.STATE_PUB),
+            probe.publisher(Odometry, '/odom', qos.STATE_PUB))
+    diags = probe.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+    with NodeProcess('trajectory_node', params={'duration': 40.0, 'sample_period': 0.05},
+                     params_files=['config/trajectory_node.yaml']) as node:
+        early = probe.subscribe(JointTrajectory, '/vdc_controller/joint_trajectory', qos.LATCHED)
+        assert _wait(probe, early, 1, pubs), node.output
+        # a late-joining subscriber still gets the latched trajectory and path
+        late = probe.subscribe(JointTrajectory, '/vdc_controller/joint_trajectory', qos.LATCHED)
+        paths = probe.subscribe(Path, '/trajectory_node/desired_path', qos.LATCHED)
+        assert probe.spin_until(lambda: late and paths, 10.0), node.output
+        msg = late[0]
+        assert stamp_of(msg) == pytest.approx(STAMP, abs=1e-9)
+        traj = Knots(msg)
+        assert traj.names == WHEELS + ARM
+        n = len(traj.times)
+        assert n == round(40.0 / 0.05) + 1 and traj.times[-1] == pytest.approx(40.0)
+        for arr in (traj.positions, traj.velocities, traj.accelerations):
+            assert arr.shape == (n, 5)
+        knots = oracle.replay_knots(traj, POSE)
+        np.testing.assert_allclose(knots[0], P_EI, atol=1e-6)   # FK of the first point is P_ei
+        np.testing.assert_allclose(knots[-1], P_EF, atol=1e-6)
+        np.testing.assert_allclose(traj.positions[0, :2], 0.0)  # from the measured wheels
+        path = paths[0]
+        assert path.header.frame_id == 'odom' and len(path.poses) == n
+        desired = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                            for p in path.poses])
+        assert np.linalg.norm(knots - desired, axis=1).max() < 1e-3
+
+        # a Path message triggers a re-plan from the latest measured state
+        new = [(0.18, -0.03, 0.40), (0.8, 0.3, 0.42), (1.5, 0.0, 0.44)]
+        for _ in range(10):
+            _publish_state(probe, pubs, wheels=(4.0, 4.0))
+            probe.spin_for(0.05)
+        path_pub = probe.publisher(Path, '/trajectory_node/path', qos.COMMAND)
+        assert probe.wait_for_subscribers(path_pub)
+        path_pub.publish(make_path(new))
+        assert _wait(probe, early, 2), node.output
+        replanned = Knots(distinct(early)[1])
+        np.testing.assert_allclose(replanned.positions[0, :2], 4.0)
+        # the fake odometry says the base is at the origin although the wheels moved
+        knots = oracle.replay_knots(replanned, POSE)
+        np.testing.assert_allclose(knots[0], new[0], atol=1e-6)
+        np.testing.assert_allclose(knots[-1], new[-1], atol=1e-6)
+
+        # the ~/replan service re-plans the waypoints parameter
+        client = probe.node.create_client(Trigger, '/trajectory_node/replan')
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(Trigger.Request())
+        assert probe.spin_until(future.done, 30.0)
+        assert future.result().success, future.result().message
+        assert _wait(probe, early, 3), node.output
+        np.testing.assert_allclose(oracle.replay_knots(Knots(distinct(early)[2]), POSE)[0], P_EI,
+                                   atol=1e-6)
+
+        # unreachable waypoints: a clear error, on /diagnostics too, and nothing published
+        diags.clear()
+        path_pub.publish(make_path([(0.18, -0.03, 0.40), (1.0, 0.0, 0.95)]))
+        assert probe.spin_until(lambda: _diag_error(diags), 10.0), node.output
+        probe.spin_for(1.0)
+        assert len(distinct(early)) == 3
+        assert 'waypoint 1' in node.output and 'unreachable' in node.output
+        message = _diag_error(diags)
+        assert 'waypoint 1' in message and 'maximum height' in message
+        path_pub.publish(make_path([(0.18, -0.03, 0.40), (float('nan'), 0.0, 0.4)]))
+        probe.spin_for(1.0)
+        assert len(distinct(early)) == 3 and 'NaN' in node.output
+        assert node.stop() == 0
+
+
+def stamp_of(msg):
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def make_path(points):
+    msg = Path()
+    msg.header.frame_id = 'odom'
+    for p in points:
+        ps = PoseStamped()
+        ps.header.frame_id = 'odom'
+        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = p
+        ps.pose.orientation.w = 1.0
+        msg.poses.append(ps)
+    return msg
+
+
+def _diag_error(diags):
+    for arr in diags:
+        for st in arr.status:
+            if st.name == 'trajectory_node: planning' and st.level == DiagnosticStatus.ERROR:
+                return st.message
+    return ''
+
+
+@pytest.mark.parametrize('value, words', [
+    ('[0.1, 0.2, 0.3, 0.4]', 'at least 6'),
+    ('[0.1, 0.2, 0.3, 0.4, 0.5, 0.4, 0.1]', 'multiple of 3'),
+    ('[0.14, -0.02, 0.4214, 7.8, -0.28, .nan]', 'finite'),
+    ('[0.14, -0.02, 0.4214, 0.14, -0.02, 0.4214]', 'coincides'),
+    ('[0.14, -0.02, 0.4214, 1.0, 0.0, 0.95]', 'outside the heights'),
+])
+def test_bad_waypoints_exit_non_zero_naming_the_parameter(value, words):
+    node = NodeProcess('trajectory_node', extra_args=[], params=None)
+    node.args += ['-p', f'waypoints:={value}']
+    with node:
+        rc = node.wait(timeout=30.0)
+    assert rc != 0
+    assert "parameter 'waypoints'" in node.output and words in node.output, node.output
