@@ -235,3 +235,12 @@ def test_ee_position_composes_urdf_origins(default_model):
         rpy = xyz(el, attr='rpy') if el.find('origin').get('rpy') else np.zeros(3)
         pose = pose * pin.SE3(pin.rpy.rpyToMatrix(*rpy), xyz(el))
     assert np.allclose(m.ee_position(np.zeros(5)), pose.translation, atol=1e-12)
+
+
+def test_fixed_base_defaults_to_no_wheels():
+    path = write_urdf(serial_arm_urdf(3, seed=1))
+    m = RobotModel.from_urdf(path, base='fixed', arm_joints=ARM3, ee_frame=None)
+    assert m.wheel_joints == [] and m.jw is None and m.n_joints == 3
+    with pytest.raises(ModelError, match='fixed'):
+        RobotModel.from_urdf(path, base='fixed', wheel_joints=['arm_joint_1'],
+                             arm_joints=ARM3[1:])

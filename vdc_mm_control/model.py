@@ -167,19 +167,24 @@ class RobotModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_urdf(cls, path: str, base: str = 'differential_drive',
-                  wheel_joints: Sequence[str] = ('wheel_right_joint', 'wheel_left_joint'),
+                  wheel_joints: Optional[Sequence[str]] = None,
                   arm_joints: Sequence[str] = ('arm_joint_1', 'arm_joint_2', 'arm_joint_3'),
                   ee_frame: Optional[str] = 'ee_link',
                   wheel_radius: Optional[float] = None) -> 'RobotModel':
         """
         Load a URDF. base: 'differential_drive' (2 wheel joints) or 'fixed' (no wheels).
 
-        wheel_radius [m] overrides the radius of the wheel links' collision cylinders.
+        wheel_joints: (right, left); None = ('wheel_right_joint', 'wheel_left_joint') for a
+        differential drive, () for a fixed base. wheel_radius [m] overrides the radius of the
+        wheel links' collision cylinders. ee_frame: tool frame (None: no tool frame).
         Raises ModelError naming the offending joint/link for unsupported structures.
         """
         if base not in BASES:
             raise ModelError(f'base must be one of {BASES}, got {base!r}')
-        wheel_joints = list(wheel_joints) if base == 'differential_drive' else list(wheel_joints)
+        if wheel_joints is None:
+            wheel_joints = (('wheel_right_joint', 'wheel_left_joint')
+                            if base == 'differential_drive' else ())
+        wheel_joints = list(wheel_joints)
         if base == 'fixed' and wheel_joints:
             raise ModelError('base=fixed takes no wheel_joints, got ' + ', '.join(wheel_joints))
         if base == 'differential_drive' and len(wheel_joints) != 2:
