@@ -313,7 +313,10 @@ class DynamixelBus:
     def initialise(self, torque_on: bool = True) -> Dict[int, ServoInfo]:
         """Run the safe start-up sequence on every servo (raises on the first failing ID)."""
         for i in self.ids:
-            self.initialise_servo(i, torque_on)
+            self.initialise_servo(i, torque_on=False)
+        if torque_on:
+            # all at the end, so no servo's Bus Watchdog runs while the others are set up
+            self.set_torque(True, [i for i in self.ids if not self.info[i].hardware_error])
         self._make_groups()
         self.fast = False
         if self.p2 and self.cfg.fast_sync_read:

@@ -19,6 +19,7 @@ then type ``help`` for the fault-injection commands.
 from __future__ import annotations
 
 import argparse
+from collections import deque
 from dataclasses import dataclass
 import math
 import os
@@ -27,7 +28,7 @@ import sys
 import threading
 import time
 import tty
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Deque, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from vdc_mm_control.dynamixel import control_table as ct
 from vdc_mm_control.dynamixel import conversions as cv
@@ -376,6 +377,8 @@ class MX64Emulator:
         self.stats = {'packets': 0, 'crc_errors': 0, 'replies': 0, 'dropped': 0,
                       'corrupted': 0, 'garbage_bytes': 0}
         self.inst_counts: Dict[int, int] = {}
+        #: (time, id, address, data) of every accepted write, for checking write order
+        self.write_log: Deque[Tuple[float, int, int, bytes]] = deque(maxlen=20000)
         self._master: Optional[int] = None
         self._slave: Optional[int] = None
         self.port: Optional[str] = None
@@ -587,6 +590,12 @@ class MX64Emulator:
                 first_byte_t = time.monotonic()
             self.stats['garbage_bytes'] = parser.garbage_bytes
 
+    def _write(self, s: Servo, addr: int, data: bytes, now: float) -> int:
+        err = s.write(addr, data)
+        if not err:
+            self.write_log.append((now, s.get_item('id'), addr, bytes(data)))
+        return err
+
     def _reply_servo(self, dxl_id: int, now: float) -> Optional[Servo]:
         s = self.servos.get(dxl_id)
         if s is None or not s.present or now < s.booting_until:
@@ -662,14 +671,14 @@ class MX64Emulator:
                     for k in range(4, len(p) - length, length + 1):
                         s = self._reply_servo(p[k], now)
                         if s is not None:
-                            s.write(addr, p[k + 1:k + 1 + length])
+                            self._write(s, addr, p[k + 1:k + 1 + length], now)
                 elif code == INST_BULK_WRITE:
                     k = 0
                     while k + 5 <= len(p):
                         addr, length = p[k + 1] | p[k + 2] << 8, p[k + 3] | p[k + 4] << 8
                         s = self._reply_servo(p[k], now)
                         if s is not None:
-                            s.write(addr, p[k + 5:k + 5 + length])
+                            self._write(s, addr, p[k + 5:k + 5 + length], now)
                         k += 5 + length
             return
         if code in (INST_SYNC_READ, INST_FAST_SYNC_READ) and len(p) >= 4:
@@ -731,7 +740,7 @@ class MX64Emulator:
                     if srl >= 1:
                         reply = self._status(s, 0, s.read(addr, length))
                 elif code == INST_WRITE and len(p) >= 2:
-                    err = s.write(p[0] | p[1] << 8, p[2:])
+                    err = self._write(s, p[0] | p[1] << 8, p[2:], now)
                     if srl >= 2:
                         reply = self._status(s, err)
                 elif code == INST_REBOOT:
@@ -752,7 +761,7 @@ class MX64Emulator:
                 for k in range(2, len(p) - length, length + 1):
                     s = self._reply_servo(p[k], now)
                     if s is not None:
-                        s.write(addr, p[k + 1:k + 1 + length])
+                        self._write(s, addr, p[k + 1:k + 1 + length], now)
             return
         if code == INST_BULK_READ and len(p) >= 1:
             t = now
@@ -770,7 +779,7 @@ class MX64Emulator:
                 if code == INST_WRITE and len(p) >= 1:
                     for s in self.servos.values():
                         if s.present:
-                            s.write(p[0], p[1:])
+                            self._write(s, p[0], p[1:], now)
             return
         s = self._reply_servo(inst.dxl_id, now)
         if s is None:
@@ -784,7 +793,7 @@ class MX64Emulator:
                 if srl >= 1:
                     reply = self._status(s, 0, s.read(p[0], p[1]))
             elif code == INST_WRITE and len(p) >= 1:
-                err = s.write(p[0], p[1:])
+                err = self._write(s, p[0], p[1:], now)
                 if srl >= 2:
                     reply = self._status(s, err)
             else:
