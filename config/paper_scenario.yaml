@@ -5,6 +5,7 @@
 /**:
   ros__parameters:
     use_sim_time: true
+    executor: events                  # rclpy EventsExecutor: ~3x the lockstep loop rate
 
 pybullet_sim:
   ros__parameters:

@@ -16,6 +16,7 @@ Inputs: ``/joint_states`` (merged by name), ``/odom`` (for the end-effector moni
 
 from __future__ import annotations
 
+from collections import OrderedDict
 import math
 import time
 from typing import List, Optional
@@ -162,6 +163,7 @@ class VdcControllerNode(Node):
         self.traj_knot_poses: Optional[np.ndarray] = None
         self.traj_times: Optional[np.ndarray] = None
         self.odom_pose: Optional[np.ndarray] = None
+        self.odom_by_stamp: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self.estop = False
         self.enabled = True
         self.last_t: Optional[float] = None
@@ -279,6 +281,16 @@ class VdcControllerNode(Node):
         pose = np.array([p.position.x, p.position.y, quaternion_to_yaw(o.x, o.y, o.z, o.w)])
         if np.all(np.isfinite(pose)):
             self.odom_pose = pose
+            # a short history by stamp, so the monitor pairs each joint state with the odometry
+            # of the same instant whatever order DDS delivers them in (lockstep determinism)
+            self.odom_by_stamp[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] \
+                = pose
+            while len(self.odom_by_stamp) > 2000:
+                self.odom_by_stamp.popitem(last=False)
+
+    def _odom_at(self, t_ns: int) -> Optional[np.ndarray]:
+        """Return the odometry pose stamped ``t_ns``, else the latest one (None: none yet)."""
+        return self.odom_by_stamp.get(t_ns, self.odom_pose)
 
     def _on_estop(self, msg: Bool) -> None:
         if bool(msg.data) != self.estop:
@@ -407,11 +419,12 @@ class VdcControllerNode(Node):
             self._theta_msg.data = self.controller.parameter_vector.tolist()
             self.pub_theta.publish(self._theta_msg)
         nw = self.n_wheels
-        if nw and self.odom_pose is None:
+        pose_now = self._odom_at(stamp.sec * 1_000_000_000 + stamp.nanosec) if nw \
+            else np.zeros(3)
+        if pose_now is None:
             return
-        pose_now = self.odom_pose if nw else np.zeros(3)
         actual = self.kin.ee_position(pose_now, q[nw:])
-        desired = self.kin.ee_position(self._desired_pose(q_d, pose_now), q_d[nw:])
+        desired = self.kin.ee_position(self._desired_pose(q_d), q_d[nw:])
         for pub, p in ((self.pub_ee_des, desired), (self.pub_ee_act, actual)):
             msg = PointStamped()
             msg.header.stamp = stamp
@@ -419,15 +432,16 @@ class VdcControllerNode(Node):
             msg.point.x, msg.point.y, msg.point.z = (float(v) for v in p)
             pub.publish(msg)
 
-    def _desired_pose(self, q_d: np.ndarray, pose_now: np.ndarray) -> np.ndarray:
+    def _desired_pose(self, q_d: np.ndarray) -> np.ndarray:
         """Return the platform pose the desired wheel angles lead to from the start pose."""
         if not self.n_wheels:
             return np.zeros(3)
         if self.traj_pose0 is None:
-            # The trajectory starts from the pose measured when it arrived (trajectory_node
-            # plans from the measured state); integrate the desired wheel angles from there.
-            self.traj_pose0 = pose_now.copy()
-            self._pose_d = pose_now.copy()
+            # trajectory_node plans from the measured state and stamps the trajectory with that
+            # state's time: integrate the desired wheel angles from the odometry of that instant.
+            t_ns = int(round(self.traj_stamp * 1e9))
+            self.traj_pose0 = self._odom_at(t_ns).copy()
+            self._pose_d = self.traj_pose0.copy()
             self._phi_d = np.array(self.sampler.sample(0.0)[0][:self.n_wheels])
         phi = np.asarray(q_d[:self.n_wheels])
         self._pose_d = self.kin.base.integrate(self._pose_d, phi - self._phi_d)

@@ -12,6 +12,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from vdc_mm_control.ros_common.errors import StartupError
+from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec
 
 #: Exit codes: 0 clean stop, 1 runtime failure, 2 bad parameter or failed start-up.
 EXIT_OK, EXIT_FAILURE, EXIT_STARTUP = 0, 1, 2
@@ -19,6 +20,24 @@ EXIT_OK, EXIT_FAILURE, EXIT_STARTUP = 0, 1, 2
 
 def _raise_keyboard_interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
     raise KeyboardInterrupt
+
+
+EXECUTOR_SPEC = ParamSpec('executor', 'single', 'rclpy executor: single '
+                          '(SingleThreadedExecutor) or events (the experimental EventsExecutor)',
+                          choices=('single', 'events'), read_only=True)
+
+
+def make_executor(kind: str):
+    """
+    Return the executor named ``kind``: ``single`` or ``events``.
+
+    ``events`` is rclpy's experimental EventsExecutor: about a third of the per-callback cost of
+    the SingleThreadedExecutor, which is what limits the lockstep loop (docs/performance.md).
+    """
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
@@ -30,21 +49,30 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
     torque off. A node may implement ``run(executor)`` to drive its own loop instead of
     ``executor.spin_once``; it must return when ``rclpy.ok()`` turns false or raise
     KeyboardInterrupt. :class:`StartupError` (and :class:`ParameterError`) raised by the factory
-    is logged as fatal and gives exit code 2.
+    is logged as fatal and gives exit code 2. Every node also gets the read-only parameter
+    ``executor`` (``single`` | ``events``).
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _raise_keyboard_interrupt)
     signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     node: Optional[Node] = None
-    executor = SingleThreadedExecutor()
+    executor = None
     code = EXIT_OK
     try:
         try:
             node = factory()
+            if node.has_parameter('executor'):  # the node declared it itself
+                kind = node.get_parameter('executor').value
+            else:
+                kind = ParameterSet(node, (EXECUTOR_SPEC,))['executor']
         except StartupError as exc:
             rclpy.logging.get_logger('vdc_mm_control').fatal(str(exc))
             print(f'[FATAL] {exc}', file=sys.stderr, flush=True)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
             return EXIT_STARTUP
+        executor = make_executor(kind)
         executor.add_node(node)
         runner = getattr(node, 'run', None)
         if callable(runner):
@@ -74,15 +102,17 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
                 except Exception as exc:  # noqa: B902 - still destroy the node
                     print(f'[ERROR] shutdown_safely failed: {exc!r}', file=sys.stderr)
                     code = code or EXIT_FAILURE
-            executor.remove_node(node)
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
     return code
 
 
 def main_for(factory: Callable[[], Node]) -> Callable[[Optional[List[str]]], None]:
-    """Return a console-script ``main(args=None)`` that runs ``factory`` and exits with its code."""
+    """Return a console-script ``main(args=None)`` running ``factory``; exits with its code."""
     def main(args: Optional[List[str]] = None) -> None:
         sys.exit(run_node(factory, args if args is not None else sys.argv))
     return main
