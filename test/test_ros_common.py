@@ -144,3 +144,14 @@ def test_empty_list_default(ros_context):
     ps = ParameterSet(node, specs)
     assert ps['names'] == ['a'] and ps['gains'] == [1.0, 2.5]
     node.destroy_node()
+
+
+def test_empty_list_in_a_params_file(ros_context, tmp_path):
+    f = tmp_path / 'p.yaml'
+    f.write_text('probe:\n  ros__parameters:\n    gains: []\n    names: []\n')
+    specs = (ParamSpec('names', ['x'], 'names', type=Parameter.Type.STRING_ARRAY),
+             ParamSpec('gains', [], 'optional gains', type=Parameter.Type.DOUBLE_ARRAY))
+    node = Node('probe', context=ros_context, cli_args=['--ros-args', '--params-file', str(f)])
+    ps = ParameterSet(node, specs)
+    assert ps['gains'] == []
+    node.destroy_node()

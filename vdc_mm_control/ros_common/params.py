@@ -250,6 +250,8 @@ class ParameterSet:
             raise ParameterError(spec.name, str(exc)) from exc
         except Exception as exc:  # noqa: B902 - rclpy raises several types here
             raise ParameterError(spec.name, str(exc)) from exc
+        if value is None and spec.ptype in _ARRAYS and spec.default is not None:
+            value = []  # a YAML `[]` override arrives as NOT_SET: it means an empty list
         try:
             return coerce(spec, value)
         except ValueError as exc:
