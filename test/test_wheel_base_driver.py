@@ -15,6 +15,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from node_process import NodeProcess
 import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
@@ -80,6 +82,16 @@ class Bench:
                     values.update(_level=st.level, _message=st.message)
                     return values
         return {}
+
+    def set_param(self, name: str, value):
+        """Set a parameter of the driver through its service; return the SetParametersResult."""
+        cli = self.n.node.create_client(SetParameters, '/wheel_base_driver/set_parameters')
+        assert cli.wait_for_service(timeout_sec=5.0)
+        fut = cli.call_async(SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        assert self.n.spin_until(fut.done, 5.0)
+        self.n.node.destroy_client(cli)
+        return fut.result().results[0]
 
     def fresh_diag(self, task: str, timeout: float = 3.0) -> dict:
         n = len(self.diag)
@@ -166,6 +178,19 @@ def test_torque_gives_model_motion_and_every_stop_path(ros_node, emu):
         b.estop.publish(Bool(data=False))
         b.drive(0.3, lambda t, js: [0.05, 0.05])
         assert emu.snapshot()['mode'] == p.Mode.CURRENT
+
+        # Live parameter changes: a valid one reaches the MCU without stopping the wheels, an
+        # invalid one is refused with the parameter's name.
+        res = b.set_param('current_limit', 1.5)
+        assert res.successful
+        b.drive(0.3, lambda t, js: [0.05, 0.05])
+        snap = emu.snapshot()
+        assert snap['current_limit_ma'] == 1500 and snap['mode'] == p.Mode.CURRENT
+        res = b.set_param('watchdog_timeout', 0.01)
+        assert not res.successful and 'watchdog_timeout' in res.reason
+        res = b.set_param('telemetry_timeout', 0.012)
+        assert not res.successful and 'telemetry_timeout' in res.reason
+        assert emu.snapshot()['watchdog_ms'] == 250
 
         # Ctrl-C while driving: clean exit and motors disabled by the driver (no watchdog).
         rc = node.stop()
@@ -290,7 +315,8 @@ def test_mcu_watchdog_stops_wheels_when_the_host_dies(ros_node, emu):
 @pytest.mark.parametrize('arg, name', [('wheel_radius:=-0.1', 'wheel_radius'),
                                        ('joints:=[a]', 'joints'),
                                        ('directions:=[1.0, 0.5]', 'directions'),
-                                       ('command_timeout:=.nan', 'command_timeout')])
+                                       ('command_timeout:=.nan', 'command_timeout'),
+                                       ('telemetry_timeout:=0.015', 'telemetry_timeout')])
 def test_bad_parameter_exits_non_zero(arg, name):
     node = NodeProcess('wheel_base_driver', params_files=[str(CONFIG)],
                        extra_args=[], params={'port': '/nonexistent'})

@@ -106,7 +106,8 @@ class WheelBaseDriver(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('wheel_base_driver', **kwargs)
-        self.params = ParameterSet(self, SPECS, on_change=self._on_params)
+        self.params = ParameterSet(self, SPECS, cross_check=_cross_check,
+                                   on_change=self._on_params)
         prm = self.params
         self.joints: List[str] = list(prm['joints'])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -234,10 +235,13 @@ class WheelBaseDriver(Node):
             self.get_logger().warn('emergency stop: motors disabled')
         elif not active and self.estop:
             self.get_logger().info('emergency stop released: waiting for a new command')
+        was = self.estop
         self.estop = active
-        if active:
+        if active or was:
+            # Only a command received after the release may drive again.
             self._last_cmd = -math.inf
             self._command_ma = [0, 0]
+        if active:
             self._disable_now()
 
     # ------------------------------------------------------------------ MCU session
@@ -267,7 +271,8 @@ class WheelBaseDriver(Node):
         if self.estop:
             self.disable_reason = 'emergency stop'
             return False
-        if self._config_pending:
+        if self._config_pending and self._mcu_mode == p.Mode.DISABLED:
+            # Enable only once configured; a live re-configuration does not stop the wheels.
             self.disable_reason = 'configuring MCU'
             return False
         if now - self._last_cmd > self.params['command_timeout']:
@@ -504,6 +509,18 @@ class WheelBaseDriver(Node):
             time.sleep(0.01)
         self.link.stop()
         self.get_logger().info('motors disabled, port closed')
+
+
+def _cross_check(v: Dict[str, object]) -> Optional[Tuple[str, str]]:
+    period, timeout = v['telemetry_period'], v['telemetry_timeout']
+    if timeout < 2.0 * period:
+        return 'telemetry_timeout', (f'must be at least twice telemetry_period ({period} s), '
+                                     f'got {timeout}')
+    need = 3.0 / v['command_rate']
+    if v['watchdog_timeout'] < need:
+        return 'watchdog_timeout', (f'must cover three command periods (3 / command_rate = '
+                                    f'{need:.3f} s), got {v["watchdog_timeout"]}')
+    return None
 
 
 def _cov6(c3, planar: float) -> List[float]:
