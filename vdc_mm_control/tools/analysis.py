@@ -17,6 +17,11 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 
+_TOPICS = ('/joint_states', '/ground_truth/odom', '/odom', '/vdc_controller/end_effector/desired',
+           '/vdc_controller/end_effector/actual', '/vdc_controller/commanded_efforts',
+           '/vdc_controller/tracking_error', '/vdc_controller/parameter_estimates')
+
+
 def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
@@ -54,7 +59,8 @@ def read_run(bag_path: str) -> RunData:
     with AnyReader([__import__('pathlib').Path(bag_path)], default_typestore=store) as reader:
         for conn in reader.connections:
             data.counts[conn.topic] = conn.msgcount
-        for conn, _t, raw in reader.messages():
+        wanted = [c for c in reader.connections if c.topic in _TOPICS]
+        for conn, _t, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic
             if topic == '/joint_states':
