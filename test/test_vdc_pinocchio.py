@@ -62,10 +62,11 @@ def _oracle_tau(m, q, qd, qdd, pose):
     return tau + act[:, 0] * qdd + act[:, 1] * qd + act[:, 2] * np.tanh(qd / EPS) + act[:, 3]
 
 
+@pytest.mark.parametrize('codegen', [True, False])
 @pytest.mark.parametrize('name', list(MODELS))
-def test_inverse_dynamics_equals_rnea(name):
+def test_inverse_dynamics_equals_rnea(name, codegen):
     m = MODELS[name]
-    vdc = VdcController(m)
+    vdc = VdcController(m, codegen=codegen)
     rng = np.random.default_rng(1)
     for _ in range(10):
         q, qd, qdd, pose = _state(m, rng)
@@ -173,10 +174,11 @@ def test_virtual_power_telescoping_and_s(name):
     assert np.abs(sa - ya * dq[:, None]).max() < 1e-12
 
 
+@pytest.mark.parametrize('codegen', [True, False])
 @pytest.mark.parametrize('name', ['default', 'arm6_mixed', 'mobile_off_axle'])
-def test_update_with_desired_equal_measured(name):
+def test_update_with_desired_equal_measured(name, codegen):
     m = MODELS[name]
-    vdc = VdcController(m)
+    vdc = VdcController(m, codegen=codegen)
     before = vdc.parameter_vector
     rng = np.random.default_rng(5)
     for _ in range(5):
@@ -185,3 +187,27 @@ def test_update_with_desired_equal_measured(name):
         tau_id = vdc.inverse_dynamics(q, qd, qdd)
         assert np.array_equal(tau_u, tau_id)
     assert np.array_equal(vdc.parameter_vector, before)
+
+
+@pytest.mark.parametrize('name', list(MODELS))
+def test_generated_kernel_equals_generic_loop(name):
+    """The straight-line kernel of vdc_codegen gives the loop's torques and adaptation."""
+    m = MODELS[name]
+    gains = VdcGains(adaptation_rate=0.7, actuator_adaptation_rate=0.3, body_gain=1.5,
+                     platform_gain=2.0)
+    fast = VdcController(m, gains=gains, codegen=True)
+    loop = VdcController(m, gains=gains, codegen=False)
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        q, qd, qdd, pose = _state(m, rng)
+        if pose is not None:
+            fast.set_base_orientation(pose.rotation)
+            loop.set_base_orientation(pose.rotation)
+        args = (q, qd, q + rng.uniform(-0.2, 0.2, q.size), qd + rng.uniform(-0.5, 0.5, q.size),
+                qdd, 0.015)
+        t_fast, t_loop = fast.update(*args), loop.update(*args)
+        assert np.abs(t_fast - t_loop).max() < 1e-12 * (1 + np.abs(t_loop).max())
+        assert np.abs(fast.parameter_vector - loop.parameter_vector).max() < 1e-12
+        assert np.abs(fast.inverse_dynamics(q, qd, qdd)
+                      - loop.inverse_dynamics(q, qd, qdd)).max() < 1e-12 * (
+            1 + np.abs(t_loop).max())

@@ -23,6 +23,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from vdc_mm_control import vdc_codegen
 from vdc_mm_control.adaptation import model_bounds
 from vdc_mm_control.gains import VdcGains
 from vdc_mm_control.model import RobotModel
@@ -107,13 +108,16 @@ class VdcController:
     adaptation.model_bounds), a float factor, or a (lo, hi) pair of flat arrays in the layout of
     `parameter_labels`. initial_parameters: flat vector (default: the model's nominal).
     effort_limits: per-joint [N m]; when given, adaptation is frozen in saturated steps.
+    codegen: run update/inverse_dynamics through a straight-line kernel generated for this model
+    (vdc_codegen.py, same results, faster); False uses the generic loop `_kernel` (which
+    `compute` always uses).
     """
 
     def __init__(self, model: RobotModel, gains: Optional[VdcGains] = None,
                  adaptation_enabled: bool = True,
                  bounds: Union[None, float, Tuple[np.ndarray, np.ndarray]] = None,
                  initial_parameters: Optional[np.ndarray] = None,
-                 effort_limits: Optional[Sequence[float]] = None) -> None:
+                 effort_limits: Optional[Sequence[float]] = None, codegen: bool = True) -> None:
         """Precompute all constants of the model (placements, axes, gains, layout)."""
         self.model = model
         self.gains = gains if gains is not None else VdcGains()
@@ -153,6 +157,11 @@ class VdcController:
         self._buf = np.zeros_like(nom)
         self._grav = list(model.gravity_root)
         self._build_constants()
+        self._fast = self._fast_s = None
+        if codegen:
+            self.kernel_source, fn = vdc_codegen.generate(self, want_s=True)
+            self._fast_s = vdc_codegen.bind(fn, self)
+            self._fast = vdc_codegen.bind(vdc_codegen.generate(self, want_s=False)[1], self)
         self.reset_adaptation()
 
     # ------------------------------------------------------------------ setup
@@ -236,7 +245,11 @@ class VdcController:
         """
         ql = self._as_list(q, 'q')
         qdl = self._as_list(qd, 'qd')
-        tau, _ = self._kernel(ql, qdl, qdl, self._as_list(qdd, 'qdd'), None, None)
+        qddl = self._as_list(qdd, 'qdd')
+        if self._fast is not None:
+            tau, _ = self._fast(ql, qdl, qdl, qddl, self._th, self._grav)
+        else:
+            tau, _ = self._kernel(ql, qdl, qdl, qddl, None, None)
         return np.array(tau)
 
     def update(self, q: Sequence[float], qd: Sequence[float], q_d: Sequence[float],
@@ -256,8 +269,12 @@ class VdcController:
         acc = as_list(qdd_d, 'qdd_d')
         qdr = [a + lm * (b - c) for a, lm, b, c in zip(vdes, self._lam, qdes, ql)]
         qddr = [a + lm * (b - c) for a, lm, b, c in zip(acc, self._lam, vdes, qdl)]
-        sl = [] if self.adaptation_enabled else None
-        tau, sl = self._kernel(ql, qdl, qdr, qddr, sl, None)
+        if self._fast is not None:
+            fn = self._fast_s if self.adaptation_enabled else self._fast
+            tau, sl = fn(ql, qdl, qdr, qddr, self._th, self._grav)
+        else:
+            sl = [] if self.adaptation_enabled else None
+            tau, sl = self._kernel(ql, qdl, qdr, qddr, sl, None)
         if not math.isfinite(sum(tau)):
             raise ValueError('non-finite torque (check the inputs for NaN/inf)')
         sat = False
