@@ -349,20 +349,63 @@ def test_startup_failures_name_the_problem(tmp_path):
         emu.stop()
 
 
-def test_same_joint_names_as_the_urdf(tmp_path, ros_node):
-    """Interchangeable with pybullet_sim: the URDF's arm joints, all JointState arrays."""
+def test_shipped_yaml_urdf_names_live_parameters_and_diagnostics(tmp_path, ros_node):
+    """
+    Interchangeable with pybullet_sim: the URDF's arm joints, all JointState arrays filled.
+
+    Also: the shipped YAML starts the node; live parameter changes are validated; the bus
+    diagnostics report the cycle time and the (here unreadable) latency timer.
+    """
+    from rcl_interfaces.msg import Parameter as ParamMsg, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
     root = ET.parse(share_file('urdf', 'vdc_mobile_manipulator.urdf')).getroot()
     arm = [j.get('name') for j in root.iter('joint')
            if j.get('type') == 'revolute' and j.get('name').startswith('arm_')]
     emu, link = _start(tmp_path, 2.0)
     try:
         js = ros_node.subscribe(JointState, '/joint_states')
-        with NodeProcess(MODULE, _params(link, 2.0, joints=arm)) as node:
+        diags = ros_node.subscribe(DiagnosticArray, '/diagnostics')
+        pub = ros_node.publisher(Float64MultiArray, '/arm_controller/commands')
+        cli = ros_node.node.create_client(SetParameters,
+                                          '/dynamixel_arm_driver/set_parameters')
+        yaml = share_file('config', 'dynamixel_arm_driver.yaml')
+        with NodeProcess(MODULE, {'port': link, 'packet_timeout_margin': 20.0},
+                         params_files=[yaml]) as node:
             assert ros_node.spin_until(lambda: len(js) > 3, 20.0), node.output
             m = js[-1]
             assert list(m.name) == arm == JOINTS
             assert len(m.position) == len(m.velocity) == len(m.effort) == len(arm)
             assert m.header.stamp.sec > 0
+
+            def set_param(name, ptype, **value):
+                req = SetParameters.Request()
+                req.parameters = [ParamMsg(name=name, value=ParameterValue(type=ptype,
+                                                                           **value))]
+                fut = cli.call_async(req)
+                assert ros_node.spin_until(fut.done, 5.0)
+                return fut.result().results[0]
+
+            assert cli.wait_for_service(timeout_sec=5.0)
+            bad = set_param('directions', ParameterType.PARAMETER_INTEGER_ARRAY,
+                            integer_array_value=[1, 2, 1])
+            assert not bad.successful and 'directions' in bad.reason
+            assert not set_param('port', ParameterType.PARAMETER_STRING,
+                                 string_value='/dev/null').successful
+            kt = [2.0, 2.0, 2.0]
+            ok = set_param('torque_constants', ParameterType.PARAMETER_DOUBLE_ARRAY,
+                           double_array_value=kt)
+            assert ok.successful, ok.reason
+            want = [round(1.0 / (kt[k] * A_PER_UNIT[2.0])) for k in range(3)]
+            assert _spin_commanding(ros_node, pub, [1.0, 1.0, 1.0],
+                                    lambda: _goals(emu, 2.0) == want)
+
+            assert ros_node.spin_until(lambda: _diag_values(diags, ': bus')[0] is not None,
+                                       5.0)
+            _st, values = _diag_values(diags, ': bus')
+            assert float(values['cycle time median [ms]']) > 0.0
+            assert values['latency timer [ms]'].startswith('not readable')
+            assert values['read instruction'] == 'SYNC READ'
             assert node.stop() == 0
     finally:
         emu.stop()

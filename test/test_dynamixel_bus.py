@@ -116,7 +116,7 @@ def test_p1_startup_and_sign_magnitude_goals():
 
 def test_startup_errors_name_the_id():
     with MX64Emulator(2.0, [1, 2], timing=False) as emu:
-        bus = DynamixelBus(BusConfig(emu.device, 1000000, 2.0, (1, 2, 5), retries=1))
+        bus = DynamixelBus(BusConfig(emu.device, 1000000, 2.0, (1, 2, 5)))
         bus.open()
         with pytest.raises(BusError, match='servo ID 5.*no reply to PING'):
             bus.initialise()
