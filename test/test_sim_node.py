@@ -95,9 +95,10 @@ def test_topics_types_names_and_clock(ros_node):
         assert proc.stop() == 0
 
 
-def test_lockstep_waits_republishes_and_advances_one_period_per_pair(ros_node):
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_lockstep_waits_republishes_and_advances_one_period_per_pair(ros_node, executor):
     p = Probe(ros_node)
-    with sim(initial_joint_positions=[0.0, 0.0, 0.2, 0.3, 0.4]) as proc:
+    with sim(initial_joint_positions=[0.0, 0.0, 0.2, 0.3, 0.4], executor=executor) as proc:
         p.connected(proc)
         # no commands: the same state again and again, same stamp, same values
         assert ros_node.spin_until(lambda: len(p.js) >= 4, 10.0)
@@ -205,9 +206,10 @@ def test_lockstep_runs_are_bit_identical(ros_context):
     assert a == b
 
 
-def test_real_time_mode_times_out_stale_commands(ros_node):
+@pytest.mark.parametrize('executor', ['single', 'events'])
+def test_real_time_mode_times_out_stale_commands(ros_node, executor):
     p = Probe(ros_node)
-    with sim(lockstep=False, command_timeout=0.2) as proc:
+    with sim(lockstep=False, command_timeout=0.2, executor=executor) as proc:
         p.connected(proc)
         p.send([0.3, 0.3], [0.0, 0.5, 0.0])
         assert ros_node.spin_until(lambda: list(p.js[-1].effort) == [0.3, 0.3, 0.0, 0.5, 0.0],

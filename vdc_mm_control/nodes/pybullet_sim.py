@@ -225,6 +225,7 @@ class PybulletSim(Node):
         self.diagnostics = diag.Diagnostics(self, hardware_id='pybullet')
         self.diagnostics.add_task('simulation', self._diag_sim)
         self.diagnostics.add_task('commands', self._diag_commands)
+        self._make_messages()
         self._publish(self.robot.state())
         self.get_logger().info(
             f"pybullet_sim ready: {len(self.names)} joints, physics {v['physics_rate']:g} Hz, "
@@ -291,39 +292,48 @@ class PybulletSim(Node):
         self._advance(self._efforts())
 
     # ------------------------------------------------------------------ outputs
+    def _make_messages(self) -> None:
+        """Allocate the outgoing messages once; each publication only fills in numbers."""
+        odom_frame, world_frame, base_frame = self._frames
+        self._msg_clock = ClockMsg()
+        self._msg_odom = make_odometry(sec_to_stamp(0.0), 0.0, 0.0, 0.0, 0.0, 0.0,
+                                       frame_id=odom_frame, child_frame_id=base_frame)
+        self._msg_truth = Odometry()
+        self._msg_truth.header.frame_id = world_frame
+        self._msg_truth.child_frame_id = base_frame
+        self._msg_joints = JointState()
+        self._msg_joints.name = list(self.names)
+
     def _publish(self, s: SimState) -> None:
         stamp = sec_to_stamp(s.time)
-        odom_frame, world_frame, base_frame = self._frames
         if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
-        x, y, yaw, v, w = s.odom
-        self.pub_odom.publish(make_odometry(stamp, x, y, yaw, v, w, frame_id=odom_frame,
-                                            child_frame_id=base_frame))
-        self.pub_truth.publish(self._truth_msg(s, stamp, world_frame, base_frame))
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = self.names
-        msg.position = s.position.tolist()
-        msg.velocity = s.velocity.tolist()
-        msg.effort = s.effort.tolist()
-        self.pub_joints.publish(msg)
+            self._msg_clock.clock = stamp
+            self.pub_clock.publish(self._msg_clock)
+        m = self._msg_odom
+        m.header.stamp = stamp
+        x, y, yaw, v, w = s.odom.tolist()
+        pose = m.pose.pose
+        pose.position.x, pose.position.y = x, y
+        pose.orientation.z, pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+        m.twist.twist.linear.x, m.twist.twist.angular.z = v, w
+        self.pub_odom.publish(m)
+        m = self._msg_truth
+        m.header.stamp = stamp
+        pose = m.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = s.base_position.tolist()
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = s.base_orientation.tolist()
+        tw = m.twist.twist
+        tw.linear.x, tw.linear.y, tw.linear.z = s.base_linear_velocity.tolist()
+        tw.angular.x, tw.angular.y, tw.angular.z = s.base_angular_velocity.tolist()
+        self.pub_truth.publish(m)
+        m = self._msg_joints
+        m.header.stamp = stamp
+        m.position = s.position.tolist()
+        m.velocity = s.velocity.tolist()
+        m.effort = s.effort.tolist()
+        self.pub_joints.publish(m)
         self._last_pub_wall = time.monotonic()
-
-    @staticmethod
-    def _truth_msg(s: SimState, stamp, frame: str, child: str) -> Odometry:
-        msg = Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = frame
-        msg.child_frame_id = child
-        p = msg.pose.pose.position
-        p.x, p.y, p.z = (float(c) for c in s.base_position)
-        o = msg.pose.pose.orientation
-        o.x, o.y, o.z, o.w = (float(c) for c in s.base_orientation)
-        lin = msg.twist.twist.linear
-        lin.x, lin.y, lin.z = (float(c) for c in s.base_linear_velocity)
-        ang = msg.twist.twist.angular
-        ang.x, ang.y, ang.z = (float(c) for c in s.base_angular_velocity)
-        return msg
 
     # ------------------------------------------------------------------ diagnostics
     def _diag_sim(self):
