@@ -64,7 +64,8 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def echo_main(seconds: float, warmup: float, events: bool = False, sim_pid: int = 0) -> None:
-    """Run the echo controller; print 'RESULT steps/s states sim_s sim_cpu echo_cpu' at the end.
+    """
+    Run the echo controller; print 'RESULT steps/s states sim_s sim_cpu echo_cpu' at the end.
 
     CPU times are seconds of the sim process and of this process within the window.
     """
