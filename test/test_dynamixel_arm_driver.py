@@ -312,17 +312,22 @@ def test_unplug_replug_and_servo_power_cycle(tmp_path, ros_node):
         emu.stop()
 
 
-def test_on_shutdown_hold(tmp_path, ros_node):
-    emu, link = _start(tmp_path, 2.0, initial_positions={1: 0.5, 2: -1.0, 3: 2.0})
+@pytest.mark.parametrize('protocol', [2.0, 1.0])
+def test_on_shutdown_hold(tmp_path, ros_node, protocol):
+    emu, link = _start(tmp_path, protocol, initial_positions={1: 0.5, 2: -1.0, 3: 2.0})
     try:
         js = ros_node.subscribe(JointState, '/joint_states')
-        with NodeProcess(MODULE, _params(link, 2.0, on_shutdown='hold')) as node:
+        with NodeProcess(MODULE, _params(link, protocol, on_shutdown='hold')) as node:
             assert ros_node.spin_until(lambda: len(js) > 5, 20.0), node.output
             assert node.stop() == 0, node.output
         for i in (1, 2, 3):
             assert emu.read_item(i, 'torque_enable') == 1
-            assert emu.read_item(i, 'operating_mode') == 5
-            assert emu.read_item(i, 'bus_watchdog') == 0
+            if protocol == 2.0:
+                assert emu.read_item(i, 'operating_mode') == 5       # current-based position
+                assert emu.read_item(i, 'bus_watchdog') == 0
+                assert emu.read_item(i, 'goal_current') == round(4.5 / A_PER_UNIT[2.0])
+            else:
+                assert emu.read_item(i, 'torque_ctrl_mode_enable') == 0   # joint mode
             assert emu.read_item(i, 'goal_position') == emu.read_item(i, 'present_position')
     finally:
         emu.stop()

@@ -276,3 +276,35 @@ def test_unplug_and_replug_follow_the_symlink(tmp_path):
         port2.closePort()
     finally:
         emu.stop()
+
+
+def test_command_line_emulator_and_its_fault_commands(tmp_path):
+    """``python -m vdc_mm_control.dynamixel.emulator`` as a user runs it, driven over stdin."""
+    import os
+    import subprocess
+    link = str(tmp_path / 'ttyDXL')
+    proc = subprocess.Popen([sys.executable, '-m', 'vdc_mm_control.dynamixel.emulator',
+                             '--protocol', '2.0', '--ids', '1', '2', '3', '--link', link],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert 'MX-64 emulator' in proc.stdout.readline()
+        assert os.path.islink(link)
+        port = sdk.PortHandler(link)
+        assert port.openPort()
+        ph = sdk.PacketHandler(2.0)
+        assert ph.ping(port, 3)[:2] == (311, sdk.COMM_SUCCESS)
+        proc.stdin.write('drop 3 1\nshow\n')
+        proc.stdin.flush()
+        for _ in range(3):
+            assert proc.stdout.readline().startswith('ID ')
+        assert ph.ping(port, 3)[1] == sdk.COMM_RX_TIMEOUT
+        assert ph.ping(port, 3)[1] == sdk.COMM_SUCCESS
+        port.closePort()
+        proc.stdin.write('quit\n')
+        proc.stdin.flush()
+        assert proc.wait(10.0) == 0
+        assert not os.path.exists(link)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5.0)
