@@ -241,6 +241,7 @@ def test_fixed_base_defaults_to_no_wheels():
     path = write_urdf(serial_arm_urdf(3, seed=1))
     m = RobotModel.from_urdf(path, base='fixed', arm_joints=ARM3, ee_frame=None)
     assert m.wheel_joints == [] and m.jw is None and m.n_joints == 3
+    assert m.wheel_radius is None and m.wheel_separation is None
     with pytest.raises(ModelError, match='fixed'):
         RobotModel.from_urdf(path, base='fixed', wheel_joints=['arm_joint_1'],
                              arm_joints=ARM3[1:])

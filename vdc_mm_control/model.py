@@ -152,6 +152,10 @@ class RobotModel:
         self.joints = self._extract_joints()
         self.root_link = _body_link_name(pin_model, 1 if self.is_mobile else 0)
         self.gravity_root = GRAVITY_UP.copy()
+        self.wheel_radius: Optional[float] = None
+        self.wheel_radii: Optional[tuple] = None
+        self.wheel_separation: Optional[float] = None
+        self.axle_center: Optional[np.ndarray] = None
         self.jw = self._wheel_jacobian() if self.is_mobile else None
         self.selection = self._selection_matrix()
         self.ee_frame_id = None
@@ -435,8 +439,7 @@ class RobotModel:
             raise ModelError(f'perturbation scale must be in [0, 1), got {scale}')
         rng = np.random.default_rng(seed)
         pm = pin.Model(self.pin_model)
-        first = 1 if self.is_mobile else 1
-        for jid in range(first, pm.njoints):
+        for jid in range(1, pm.njoints):          # 0 = universe; 1 = root body if mobile
             f = rng.uniform(1.0 - scale, 1.0 + scale, size=7)
             iner = pm.inertias[jid]
             mass = iner.mass * f[0]
