@@ -211,3 +211,34 @@ def test_generated_kernel_equals_generic_loop(name):
         assert np.abs(fast.inverse_dynamics(q, qd, qdd)
                       - loop.inverse_dynamics(q, qd, qdd)).max() < 1e-12 * (
             1 + np.abs(t_loop).max())
+
+
+@pytest.mark.parametrize('seed', range(10, 16))
+def test_random_generated_robots(seed):
+    """Random structure per seed: chain length, axes, prismatic/zero-mass links, base type."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 9))
+    axes = tuple(rng.choice(['x', 'y', 'z', 't', '-y'], size=n))
+    zero = tuple(int(i) for i in rng.choice(n, size=int(rng.integers(0, 2)), replace=False))
+    if seed % 2:
+        prism = tuple(int(i) for i in rng.choice(n, size=int(rng.integers(0, 2)),
+                                                 replace=False))
+        m = RobotModel.from_urdf(
+            write_urdf(serial_arm_urdf(n, seed=seed, axes=axes, zero_mass=zero, prismatic=prism,
+                                       payload=bool(rng.integers(0, 2)))),
+            base='fixed', arm_joints=_arm(n), ee_frame='arm_ee_link')
+    else:
+        m = RobotModel.from_urdf(
+            write_urdf(mobile_urdf(n, seed=seed, axes=axes, zero_mass=zero, non_dh=True,
+                                   axle_offset=tuple(rng.uniform(-0.1, 0.1, 3)),
+                                   left_axis_negative=bool(rng.integers(0, 2)))),
+            arm_joints=_arm(n), ee_frame='arm_ee_link')
+    for codegen in (True, False):
+        vdc = VdcController(m, codegen=codegen)
+        for _ in range(5):
+            q, qd, qdd, pose = _state(m, rng)
+            if pose is not None:
+                vdc.set_base_orientation(pose.rotation)
+            ref = _oracle_tau(m, q, qd, qdd, pose)
+            tau = vdc.inverse_dynamics(q, qd, qdd)
+            assert np.abs(tau - ref).max() < 1e-9 * (1 + np.abs(ref).max())
