@@ -10,7 +10,9 @@ adaptation discretised at the control period (5.3).
 
 The hot path works on plain Python floats (per body: a few hundred multiply-adds), because for
 3-vectors a numpy call costs more than the arithmetic; only the adaptation step (all parameters at
-once) uses numpy. Every constant is precomputed at construction.
+once) uses numpy. Every constant is precomputed at construction, and by default update and
+inverse_dynamics run a straight-line kernel generated for the model (vdc_codegen.py) that folds
+the structural zeros; `_kernel` is the generic loop with the same results.
 
 Saturation: the core returns the UNSATURATED torque; the node clips it to the effort limits. To
 avoid adaptation wind-up the controller takes `effort_limits`: in a step whose torque exceeds a
