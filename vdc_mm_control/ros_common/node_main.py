@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 from typing import Callable, List, Optional
 
 import rclpy
@@ -18,8 +19,20 @@ from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec
 EXIT_OK, EXIT_FAILURE, EXIT_STARTUP = 0, 1, 2
 
 
+_STOP = threading.Event()
+
+
 def _raise_keyboard_interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
     raise KeyboardInterrupt
+
+
+def _request_stop(signum, frame):  # noqa: ARG001 - signal handler signature
+    _STOP.set()
+
+
+def shutdown_requested() -> bool:
+    """Return whether SIGINT/SIGTERM arrived (for nodes that drive their own loop)."""
+    return _STOP.is_set()
 
 
 EXECUTOR_SPEC = ParamSpec('executor', 'single', 'rclpy executor: single '
@@ -46,10 +59,11 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
 
     Signals are handled here, not by rclpy, so the context is still alive while the node's
     ``shutdown_safely()`` (if it has one) zeroes efforts, publishes a last message or switches
-    torque off. A node may implement ``run(executor)`` to drive its own loop instead of
-    ``executor.spin_once``; it must return when ``rclpy.ok()`` turns false or raise
-    KeyboardInterrupt. :class:`StartupError` (and :class:`ParameterError`) raised by the factory
-    is logged as fatal and gives exit code 2. Every node also gets the read-only parameter
+    torque off. During construction Ctrl-C raises KeyboardInterrupt; while spinning it sets a
+    flag that the loop checks every 50 ms. A node may implement ``run(executor)`` to drive its
+    own loop; it must return when :func:`shutdown_requested` or ``not rclpy.ok()``.
+    :class:`StartupError` (and :class:`ParameterError`) raised by the factory is logged as fatal
+    and gives exit code 2. Every node also gets the read-only parameter
     ``executor`` (``single`` | ``events``).
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -74,12 +88,16 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
             return EXIT_STARTUP
         executor = make_executor(kind)
         executor.add_node(node)
+        # While spinning, a signal only sets a flag: an exception raised from a signal handler
+        # can land inside a C++ callback of the EventsExecutor or a __del__ and get lost.
+        signal.signal(signal.SIGINT, _request_stop)
+        signal.signal(signal.SIGTERM, _request_stop)
         runner = getattr(node, 'run', None)
         if callable(runner):
             runner(executor)
         else:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+            while rclpy.ok() and not _STOP.is_set():
+                executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:

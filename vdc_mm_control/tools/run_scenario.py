@@ -25,6 +25,12 @@ from vdc_mm_control.tools.stack import add_stack_arguments, StackProcesses, writ
 from vdc_mm_control.tools.stack_description import load_stack, merged_parameters, NodeEntry
 
 WHEELS = ['wheel_right_joint', 'wheel_left_joint']
+#: Topics whose publishers the recorder must have matched before the run may start.
+GATE_TOPICS = ('/joint_states', '/odom', '/ground_truth/odom', '/clock',
+               '/wheel_base_controller/commands', '/arm_controller/commands',
+               '/vdc_controller/commanded_efforts', '/vdc_controller/tracking_error',
+               '/vdc_controller/end_effector/desired', '/vdc_controller/end_effector/actual',
+               '/vdc_controller/parameter_estimates')
 ARM = ['arm_joint_1', 'arm_joint_2', 'arm_joint_3']
 
 
@@ -77,10 +83,28 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
                              qos.LATCHED)
     stack = StackProcesses(entries, log_dir=log_dir)
     wall0 = time.monotonic()
-    stack.start()
-    failed = []
+    failed: list = []
     try:
-        while state['clock'] < state['end']:
+        # Everything but the planner first; the simulation cannot step before the controller
+        # has a trajectory, so once the recorder has matched every publisher, starting the
+        # planner starts a run that is recorded from its first step.
+        planner = stack.names.index('trajectory_node') if 'trajectory_node' in stack.names \
+            else len(entries)
+        stack.start(planner)
+        gate = [t for t in GATE_TOPICS if t.split('/')[1] != 'vdc_controller'
+                or 'vdc_controller' in stack.names]
+        deadline = time.monotonic() + 60.0
+        while any(node.count_publishers(t) == 0 for t in gate) and not stack.failed():
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                failed = [f'no publishers after 60 s on '
+                          f'{[t for t in gate if node.count_publishers(t) == 0]}']
+                break
+        t_settle = time.monotonic() + 0.5
+        while time.monotonic() < t_settle:
+            executor.spin_once(timeout_sec=0.05)
+        stack.start()
+        while not failed and state['clock'] < state['end']:
             executor.spin_once(timeout_sec=0.05)
             failed = stack.failed()
             if failed:

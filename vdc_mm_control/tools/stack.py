@@ -34,9 +34,10 @@ class StackProcesses:
         self.procs: List[subprocess.Popen] = []
         self._logs: List[IO] = []
 
-    def start(self) -> None:
-        """Start every node in order."""
-        for entry in self.entries:
+    def start(self, count: Optional[int] = None) -> None:
+        """Start the next ``count`` nodes (default: all the others), in order."""
+        todo = self.entries[len(self.procs):]
+        for entry in todo[:count] if count is not None else todo:
             args = [sys.executable, '-u', '-m', entry.module, *entry.arguments, '--ros-args']
             for f in entry.param_files:
                 args += ['--params-file', f]
@@ -54,9 +55,14 @@ class StackProcesses:
         return [f'{e.executable} (exit {p.returncode})' for e, p in zip(self.entries, self.procs)
                 if p.poll() is not None]
 
+    @property
+    def names(self) -> List[str]:
+        """Return the executables of the stack, in start order."""
+        return [e.executable for e in self.entries]
+
     def stop(self, timeout: float = 15.0) -> List[int]:
         """SIGINT every node, last started first; return the exit codes (killed: -9)."""
-        codes = []
+        codes: List[int] = []
         for proc in reversed(self.procs):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
