@@ -1,5 +1,6 @@
 """The pybullet_sim node over real DDS: topics, lockstep protocol, bad commands, e-stop, exit."""
 
+import copy
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -69,9 +70,10 @@ class Probe:
         return None
 
 
-def test_topics_types_names_and_clock(ros_node):
+@pytest.mark.parametrize('serialized', [True, False])
+def test_topics_types_names_and_clock(ros_node, serialized):
     p = Probe(ros_node)
-    with sim() as proc:
+    with sim(serialized_publish=serialized, initial_base_pose=[0.5, -0.25, 0.3]) as proc:
         p.connected(proc)
         assert ros_node.spin_until(lambda: p.odom and p.truth and p.clock and p.diag, 15.0)
         js = p.js[-1]
@@ -81,8 +83,16 @@ def test_topics_types_names_and_clock(ros_node):
         assert p.odom[-1].header.frame_id == 'odom'
         assert p.odom[-1].child_frame_id == 'base_link'
         assert p.truth[-1].child_frame_id == 'base_link'
-        assert p.truth[-1].pose.pose.position.z == pytest.approx(0.05, abs=1e-6)
-        assert p.truth[-1].pose.pose.orientation.w == pytest.approx(1.0)
+        truth, odom = p.truth[-1], p.odom[-1]
+        assert truth.header.frame_id == 'world'
+        assert (truth.pose.pose.position.x, truth.pose.pose.position.y,
+                truth.pose.pose.position.z) == pytest.approx((0.5, -0.25, 0.05), abs=1e-9)
+        assert (truth.pose.pose.orientation.z, truth.pose.pose.orientation.w) == pytest.approx(
+            (math.sin(0.15), math.cos(0.15)), abs=1e-9)
+        assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == (0.5, -0.25)
+        assert (odom.pose.pose.orientation.z, odom.pose.pose.orientation.w) == pytest.approx(
+            (math.sin(0.15), math.cos(0.15)), abs=1e-12)
+        assert odom.pose.covariance[0] > 0.0           # make_odometry's covariances
         names = {st.name for st in p.diag[-1].status}
         assert {'pybullet_sim: simulation', 'pybullet_sim: commands'} <= names
         s = p.step([0.2, 0.2], [0.0, 0.0, 0.0])
@@ -234,3 +244,27 @@ def test_bad_parameters_fail_at_start_naming_the_parameter(params, name):
     rc = proc.wait(timeout=30.0)
     assert rc == 2, proc.output
     assert f"parameter '{name}'" in proc.output
+
+
+def test_serialized_templates_round_trip_any_values():
+    from rclpy.serialization import deserialize_message
+
+    from vdc_mm_control.nodes.pybullet_sim import _CdrTemplate, _set_path, PybulletSim
+    from vdc_mm_control.ros_common.messages import make_odometry, sec_to_stamp
+    rng = np.random.default_rng(3)
+    js = JointState(name=NAMES, position=[0.0] * 5, velocity=[0.0] * 5, effort=[0.0] * 5)
+    cases = [(make_odometry(sec_to_stamp(0.0), 0, 0, 0, 0, 0), PybulletSim._ODOM_FIELDS),
+             (Odometry(), PybulletSim._TRUTH_FIELDS),
+             (js, [f'{a}[{i}]' for a in ('position', 'velocity', 'effort') for i in range(5)])]
+    for proto, fields in cases:
+        tpl = _CdrTemplate(proto, fields)
+        assert tpl.ok
+        for _ in range(20):
+            values = (rng.normal(size=len(fields)) * 10.0 ** rng.integers(-8, 8)).tolist()
+            sec, nsec = int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9))
+            expected = copy.deepcopy(proto)
+            for path, value in zip(fields, values):
+                _set_path(expected, path, value)
+            expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nsec
+            got = deserialize_message(tpl.pack(sec, nsec, values), type(proto))
+            assert got == expected

@@ -16,8 +16,10 @@ time; commands older than ``command_timeout`` give zero effort. docs/simulation.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
+import struct
 import time
 from typing import Dict, List, Optional
 
@@ -110,6 +112,8 @@ SPECS = (
               read_only=True),
     ParamSpec('noise_seed', 0, 'seed of the sensor noise', min=0, read_only=True),
     ParamSpec('publish_clock', True, 'publish /clock (sim time source)', read_only=True),
+    ParamSpec('serialized_publish', True, 'publish pre-serialised state messages (same bytes, '
+              'a fraction of the CPU)', read_only=True),
     ParamSpec('odom_frame', 'odom', 'frame of /odom', read_only=True),
     ParamSpec('world_frame', 'world', 'frame of /ground_truth/odom (coincides with odom at '
               'start)', read_only=True),
@@ -147,6 +151,77 @@ def _param_of_error(message: str, values: dict) -> str:
         return 'wheel_joints' if any(j in message for j in values['wheel_joints']) \
             else 'arm_joints'
     return 'robot_description_file'
+
+
+class _CdrTemplate:
+    """
+    A message serialised once; each publication patches numbers into a copy of the bytes.
+
+    rclpy spends most of a publish converting the Python message (an Odometry: ~50 us of which
+    ~45 us conversion); publishing pre-serialised bytes skips that. ``fields`` are attribute
+    paths of float64 fields (``'pose.pose.position.x'``, ``'position[2]'``) plus the header
+    stamp; everything else (frame ids, names, array lengths) is fixed at construction. The
+    offsets are found by serialising marker values, and the template is verified by a round
+    trip; if anything does not match, ``ok`` is False and the caller publishes messages.
+    """
+
+    def __init__(self, prototype, fields: List[str]) -> None:
+        from rclpy.serialization import deserialize_message, serialize_message
+        self._type = type(prototype)
+        self._fields = list(fields)
+        self.ok = False
+        self._offsets: List[int] = []
+        msg = copy.deepcopy(prototype)
+        markers = [float.fromhex(f'0x1.5a5a5a5a5{i:03x}p+77') for i in range(len(fields))]
+        for path, value in zip(self._fields, markers):
+            _set_path(msg, path, value)
+        msg.header.stamp.sec = 0x5A5A5A5A
+        msg.header.stamp.nanosec = 0x3A5A5A5B
+        raw = serialize_message(msg)
+        try:
+            for value in markers:
+                self._offsets.append(_unique_offset(raw, struct.pack('<d', value)))
+            self._sec = _unique_offset(raw, struct.pack('<i', 0x5A5A5A5A))
+            self._nsec = _unique_offset(raw, struct.pack('<I', 0x3A5A5A5B))
+        except ValueError:
+            return
+        self._raw = raw
+        # round trip with other values
+        values = [0.125 * (i + 1) - 3.0 for i in range(len(fields))]
+        for path, value in zip(self._fields, values):
+            _set_path(msg, path, value)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+        back = deserialize_message(self.pack(12, 345, values), self._type)
+        self.ok = back == msg
+
+    def pack(self, sec: int, nanosec: int, values) -> bytes:
+        """Return the serialised message with the stamp and the field values."""
+        buf = bytearray(self._raw)
+        struct.pack_into('<i', buf, self._sec, sec)
+        struct.pack_into('<I', buf, self._nsec, nanosec)
+        for off, value in zip(self._offsets, values):
+            struct.pack_into('<d', buf, off, value)
+        return bytes(buf)
+
+
+def _set_path(msg, path: str, value: float) -> None:
+    obj = msg
+    parts = path.split('.')
+    for part in parts[:-1]:
+        obj = getattr(obj, part)
+    last = parts[-1]
+    if last.endswith(']'):
+        name, index = last[:-1].split('[')
+        getattr(obj, name)[int(index)] = value
+    else:
+        setattr(obj, last, value)
+
+
+def _unique_offset(raw: bytes, pattern: bytes) -> int:
+    first = raw.find(pattern)
+    if first < 0 or raw.find(pattern, first + 1) >= 0:
+        raise ValueError('marker not found exactly once')
+    return first
 
 
 class PybulletSim(Node):
@@ -292,9 +367,16 @@ class PybulletSim(Node):
         self._advance(self._efforts())
 
     # ------------------------------------------------------------------ outputs
+    _ODOM_FIELDS = ['pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z',
+                    'pose.pose.orientation.w', 'twist.twist.linear.x', 'twist.twist.angular.z']
+    _TRUTH_FIELDS = ['pose.pose.position.' + c for c in 'xyz'] + \
+        ['pose.pose.orientation.' + c for c in 'xyzw'] + \
+        ['twist.twist.linear.' + c for c in 'xyz'] + ['twist.twist.angular.' + c for c in 'xyz']
+
     def _make_messages(self) -> None:
-        """Allocate the outgoing messages once; each publication only fills in numbers."""
+        """Allocate the outgoing messages once, and their serialised templates."""
         odom_frame, world_frame, base_frame = self._frames
+        n = len(self.names)
         self._msg_clock = ClockMsg()
         self._msg_odom = make_odometry(sec_to_stamp(0.0), 0.0, 0.0, 0.0, 0.0, 0.0,
                                        frame_id=odom_frame, child_frame_id=base_frame)
@@ -303,36 +385,49 @@ class PybulletSim(Node):
         self._msg_truth.child_frame_id = base_frame
         self._msg_joints = JointState()
         self._msg_joints.name = list(self.names)
+        self._msg_joints.position = [0.0] * n
+        self._msg_joints.velocity = [0.0] * n
+        self._msg_joints.effort = [0.0] * n
+        joint_fields = [f'{a}[{i}]' for a in ('position', 'velocity', 'effort') for i in range(n)]
+        self._cdr = None
+        if self.params['serialized_publish']:
+            templates = (_CdrTemplate(self._msg_odom, self._ODOM_FIELDS),
+                         _CdrTemplate(self._msg_truth, self._TRUTH_FIELDS),
+                         _CdrTemplate(self._msg_joints, joint_fields))
+            if all(t.ok for t in templates):
+                self._cdr = templates
+            else:
+                self.get_logger().warn('serialised message templates failed their round trip: '
+                                       'publishing messages')
 
     def _publish(self, s: SimState) -> None:
         stamp = sec_to_stamp(s.time)
         if self.pub_clock is not None:
             self._msg_clock.clock = stamp
             self.pub_clock.publish(self._msg_clock)
-        m = self._msg_odom
-        m.header.stamp = stamp
         x, y, yaw, v, w = s.odom.tolist()
-        pose = m.pose.pose
-        pose.position.x, pose.position.y = x, y
-        pose.orientation.z, pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-        m.twist.twist.linear.x, m.twist.twist.angular.z = v, w
-        self.pub_odom.publish(m)
-        m = self._msg_truth
-        m.header.stamp = stamp
-        pose = m.pose.pose
-        pose.position.x, pose.position.y, pose.position.z = s.base_position.tolist()
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = s.base_orientation.tolist()
-        tw = m.twist.twist
-        tw.linear.x, tw.linear.y, tw.linear.z = s.base_linear_velocity.tolist()
-        tw.angular.x, tw.angular.y, tw.angular.z = s.base_angular_velocity.tolist()
-        self.pub_truth.publish(m)
-        m = self._msg_joints
-        m.header.stamp = stamp
-        m.position = s.position.tolist()
-        m.velocity = s.velocity.tolist()
-        m.effort = s.effort.tolist()
-        self.pub_joints.publish(m)
+        odom = [x, y, math.sin(0.5 * yaw), math.cos(0.5 * yaw), v, w]
+        truth = (s.base_position.tolist() + s.base_orientation.tolist()
+                 + s.base_linear_velocity.tolist() + s.base_angular_velocity.tolist())
+        joints = s.position.tolist() + s.velocity.tolist() + s.effort.tolist()
+        if self._cdr is not None:
+            sec, nsec = stamp.sec, stamp.nanosec
+            self.pub_odom.publish(self._cdr[0].pack(sec, nsec, odom))
+            self.pub_truth.publish(self._cdr[1].pack(sec, nsec, truth))
+            self.pub_joints.publish(self._cdr[2].pack(sec, nsec, joints))
+        else:
+            for msg, fields, values, pub in (
+                    (self._msg_odom, self._ODOM_FIELDS, odom, self.pub_odom),
+                    (self._msg_truth, self._TRUTH_FIELDS, truth, self.pub_truth)):
+                msg.header.stamp = stamp
+                for path, value in zip(fields, values):
+                    _set_path(msg, path, value)
+                pub.publish(msg)
+            m = self._msg_joints
+            m.header.stamp = stamp
+            n = len(self.names)
+            m.position, m.velocity, m.effort = joints[:n], joints[n:2 * n], joints[2 * n:]
+            self.pub_joints.publish(m)
         self._last_pub_wall = time.monotonic()
 
     # ------------------------------------------------------------------ diagnostics
