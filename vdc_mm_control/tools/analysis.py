@@ -107,13 +107,23 @@ class Series:
     joint_errors: np.ndarray
 
 
-def align(data: RunData, arm_fk, n_wheels: int) -> Series:
-    """Join desired and actual end effector on stamps; ``arm_fk(q_arm)`` is in base_link."""
+def align(data: RunData, arm_fk, n_wheels: int, window: Optional[float] = None) -> Series:
+    """
+    Join desired and actual end effector on stamps; ``arm_fk(q_arm)`` is in base_link.
+
+    Time 0 is the first control step; with ``window`` [s] only samples up to that time are kept
+    (a run is evaluated over its trajectory plus a fixed settling time, however long it ran).
+    """
     stamps = sorted(s for s in data.ee_desired if s in data.ground_truth and s in data.joints)
     if not stamps:
         raise ValueError('no common stamps between the desired end effector, the ground truth '
                          'and the joint states: did the controller run?')
     t0 = stamps[0]
+    if window is not None:
+        t_end = t0 + int(round(window * 1e9))
+        stamps = [s for s in stamps if s <= t_end]
+        data.efforts = {s: v for s, v in data.efforts.items() if t0 <= s <= t_end}
+        data.tracking_error = {s: v for s, v in data.tracking_error.items() if t0 <= s <= t_end}
     des, act, act_odom = [], [], []
     for s in stamps:
         pos, rot = data.ground_truth[s]

@@ -60,7 +60,7 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
     executor.add_node(node)
     recorder = BagRecorder(node, bag_dir)
     state = {'clock': 0.0, 'end': math.inf, 'first_wall': None, 'last_wall': None,
-             'first_clock': None}
+             'first_clock': None, 'duration': None}
 
     def on_clock(msg: Clock) -> None:
         t = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -76,7 +76,8 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
             last = msg.points[-1].time_from_start
             start = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             start = start if start > 0 else state['clock']
-            state['end'] = start + last.sec + 1e-9 * last.nanosec + settle
+            state['duration'] = last.sec + 1e-9 * last.nanosec
+            state['end'] = start + state['duration'] + settle
 
     node.create_subscription(Clock, '/clock', on_clock, qos.CLOCK)
     node.create_subscription(JointTrajectory, '/vdc_controller/joint_trajectory', on_traj,
@@ -126,8 +127,10 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
     if state['first_wall'] is not None and state['last_wall'] is not None:
         run_wall = state['last_wall'] - state['first_wall']
     return {'exit_codes': dict(zip([e.executable for e in entries], codes)),
-            'failed': failed, 'sim_time_s': state['clock'], 'wall_time_s': time.monotonic() -
-            wall0, 'run_wall_time_s': run_wall, 'recorded': recorder.counts,
+            'failed': failed, 'sim_time_s': state['clock'],
+            'trajectory_duration_s': state['duration'], 'settle_s': settle,
+            'wall_time_s': time.monotonic() - wall0, 'run_wall_time_s': run_wall,
+            'recorded': recorder.counts,
             'sim_time_stepped_s': (state['clock'] - state['first_clock']
                                    if state['first_clock'] is not None else 0.0)}
 
@@ -149,7 +152,10 @@ def analyse(bag_dir: str, out_dir: str, entries: Sequence[NodeEntry], info: Dict
     arm = cparams.get('arm_joints', ARM)
     kin = MobileManipulatorKinematics(urdf, wheels, arm, cparams.get('ee_frame', 'ee_link'))
     data = read_run(bag_dir)
-    series = align(data, kin.arm_fk, len(wheels))
+    window = None
+    if info.get('trajectory_duration_s') is not None:
+        window = info['trajectory_duration_s'] + info['settle_s']
+    series = align(data, kin.arm_fk, len(wheels), window)
     out = metrics(series, joint_names=wheels + arm)
     steps = data.counts.get('/vdc_controller/commanded_efforts', 0)
     run_wall = info.get('run_wall_time_s') or info['wall_time_s']
