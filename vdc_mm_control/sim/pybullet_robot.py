@@ -244,6 +244,7 @@ class PybulletRobot:
         self.friction = np.array([info[7] for info in infos])
         limits = np.array([info[10] for info in infos], dtype=float)
         self.effort_limits = np.where(limits > 0.0, limits, np.inf)
+        self._limits = self.effort_limits.tolist()
         self.lower = np.array([info[8] if info[9] > info[8] else -np.inf for info in infos])
         self.upper = np.array([info[9] if info[9] > info[8] else np.inf for info in infos])
         for nm, q, lo, hi in zip(self.names, q0, self.lower, self.upper):
@@ -292,6 +293,7 @@ class PybulletRobot:
         nw = self.n_wheels
         self._pos_res = np.array([sensors.TWO_PI / c.wheel_encoder_cpr] * nw
                                  + [sensors.TWO_PI / c.arm_position_cpr] * (len(self.idx) - nw))
+        self._pos_list = self._pos_res.tolist()
         self._vel_res = sensors.rpm_to_rad_s(c.arm_velocity_unit_rpm)
         self._steps = 0
         self.clamp_counts = np.zeros(len(self.idx), dtype=np.int64)
@@ -369,44 +371,50 @@ class PybulletRobot:
 
         Non-finite or wrong-length efforts raise ValueError and nothing is applied.
         """
-        tau = np.asarray(efforts, dtype=float)
-        if tau.shape != (len(self.idx),) or not np.all(np.isfinite(tau)):
-            raise ValueError(f'expected {len(self.idx)} finite efforts, got {efforts!r}')
-        applied = self.clamp(tau)
-        self.clamp_counts += applied != tau
-        forces = applied.tolist()
+        tau = [float(x) for x in efforts]
+        n = len(self.idx)
+        if len(tau) != n or not all(math.isfinite(x) for x in tau):
+            raise ValueError(f'expected {n} finite efforts, got {efforts!r}')
+        forces = [min(max(x, -lim), lim) for x, lim in zip(tau, self._limits)]
+        for i in range(n):
+            if forces[i] != tau[i]:
+                self.clamp_counts[i] += 1
         b, cid, idx = self.body, self.cid, self.idx
         for _ in range(self.substeps):
             pb.setJointMotorControlArray(b, idx, pb.TORQUE_CONTROL, forces=forces,
                                          physicsClientId=cid)
             pb.stepSimulation(physicsClientId=cid)
         self._steps += self.substeps
-        self._effort = applied
+        self._effort = np.array(forces)
         self._state = self._read()
         return self._state
 
     # -------------------------------------------------------------- sensing
     def _read(self, initial: bool = False) -> SimState:
+        # Plain Python on these 2-5 element vectors: numpy's per-call overhead would dominate.
         c, cid, b = self.config, self.cid, self.body
         js = pb.getJointStates(b, self.idx, physicsClientId=cid)
-        q = np.array([s[0] for s in js])
-        qd = np.array([s[1] for s in js])
+        q = [s[0] for s in js]
+        qd = [s[1] for s in js]
         t = self.time
         nw = self.n_wheels
-        q_meas = q.copy()
-        qd_meas = qd.copy()
+        q_meas = list(q)
+        qd_meas = list(qd)
         if c.position_noise_std > 0.0:
-            q_meas += self._rng.normal(0.0, c.position_noise_std, q.shape)
+            q_meas = (np.array(q_meas)
+                      + self._rng.normal(0.0, c.position_noise_std, len(q))).tolist()
         if c.velocity_noise_std > 0.0:
-            qd_meas += self._rng.normal(0.0, c.velocity_noise_std, qd.shape)
+            qd_meas = (np.array(qd_meas)
+                       + self._rng.normal(0.0, c.velocity_noise_std, len(qd))).tolist()
         if c.quantize_sensors:
-            q_meas = sensors.quantize(q_meas, self._pos_res)
-            qd_meas[nw:] = sensors.quantize(qd_meas[nw:], self._vel_res)
+            q_meas = [sensors.quantize_scalar(x, res) for x, res in zip(q_meas, self._pos_list)]
+            vres = self._vel_res
+            qd_meas[nw:] = [sensors.quantize_scalar(x, vres) for x in qd_meas[nw:]]
             if initial:
                 self._wheel_vel.reset(t, q_meas[:nw])
-                qd_meas[:nw] = 0.0
+                qd_meas[:nw] = [0.0] * nw
             else:
-                qd_meas[:nw] = self._wheel_vel.update(t, q_meas[:nw])
+                qd_meas[:nw] = self._wheel_vel.update(t, q_meas[:nw]).tolist()
 
         com, _ = pb.getBasePositionAndOrientation(b, physicsClientId=cid)
         pos, orn = self._base_link_pose()
@@ -416,34 +424,33 @@ class PybulletRobot:
         v = (lin[0] + ang[1] * d[2] - ang[2] * d[1],
              lin[1] + ang[2] * d[0] - ang[0] * d[2],
              lin[2] + ang[0] * d[1] - ang[1] * d[0])
-        v_body = np.array(_rt_mul(r, v))
-        w_body = np.array(_rt_mul(r, ang))
 
-        odom = np.zeros(5)
         slip = np.zeros((nw, 2))
         if self._odom is not None:
+            o = self._odom
             if initial:
                 x0, y0, yaw0 = (float(val) for val in c.initial_base_pose)
-                self._odom.reset(q_meas[0], q_meas[1], x0, y0, yaw0)
+                o.reset(q_meas[0], q_meas[1], x0, y0, yaw0)
             else:
-                self._odom.update(q_meas[0], q_meas[1], qd_meas[0], qd_meas[1])
-            o = self._odom
-            odom[:] = (o.x, o.y, o.yaw, o.v, o.w)
+                o.update(q_meas[0], q_meas[1], qd_meas[0], qd_meas[1])
+            odom = np.array((o.x, o.y, o.yaw, o.v, o.w))
             for i, j in enumerate(self.idx[:nw]):
                 ls = pb.getLinkState(b, j, computeLinkVelocity=1, physicsClientId=cid)
                 v_c = _rt_mul(r, ls[6])
                 slip[i, 0] = v_c[0] - self.wheel_signs[i] * qd[i] * self.wheel_radius
                 slip[i, 1] = v_c[1]
         else:
-            odom[:3] = c.initial_base_pose
+            odom = np.array(list(c.initial_base_pose) + [0.0, 0.0], dtype=float)
         if self.ee_index is not None:
             ee = np.array(self._link_pose(self.ee_index)[0])
         else:
             ee = np.full(3, np.nan)
-        return SimState(time=t, names=self.names, position=q_meas, velocity=qd_meas,
-                        effort=self._effort.copy(), true_position=q, true_velocity=qd,
-                        odom=odom, base_position=np.array(pos), base_orientation=np.array(orn),
-                        base_linear_velocity=v_body, base_angular_velocity=w_body,
+        return SimState(time=t, names=self.names, position=np.array(q_meas),
+                        velocity=np.array(qd_meas), effort=self._effort.copy(),
+                        true_position=np.array(q), true_velocity=np.array(qd), odom=odom,
+                        base_position=np.array(pos), base_orientation=np.array(orn),
+                        base_linear_velocity=np.array(_rt_mul(r, v)),
+                        base_angular_velocity=np.array(_rt_mul(r, ang)),
                         ee_position=ee, wheel_slip=slip)
 
     # ------------------------------------------------------------ lifecycle

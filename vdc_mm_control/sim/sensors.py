@@ -42,6 +42,12 @@ def quantize(value: np.ndarray, resolution: float) -> np.ndarray:
     return np.sign(x) * np.floor(np.abs(x) + 0.5) * resolution
 
 
+def quantize_scalar(value: float, resolution: float) -> float:
+    """Return :func:`quantize` of one float (same rounding, without numpy overhead)."""
+    x = value / resolution
+    return math.copysign(math.floor(abs(x) + 0.5), x) * resolution
+
+
 class EncoderVelocity:
     """
     Wheel velocity as a base microcontroller measures it: counts over a fixed window.
