@@ -53,9 +53,13 @@ class Bench:
     def start(self, **params) -> NodeProcess:
         node = NodeProcess('wheel_base_driver', params_files=[str(CONFIG)],
                            params={'port': self.emu.port, **params}).start()
-        assert self.n.spin_until(lambda: len(self.js) > 3 and len(self.odom) > 3, 20.0), \
-            node.output
-        assert self.n.wait_for_subscribers(self.cmd)
+        try:
+            assert self.n.spin_until(lambda: len(self.js) > 3 and len(self.odom) > 3, 20.0), \
+                node.output
+            assert self.n.wait_for_subscribers(self.cmd)
+        except BaseException:
+            node.stop()
+            raise
         return node
 
     def send(self, efforts) -> None:
@@ -73,6 +77,15 @@ class Bench:
                 self.send(torque_fn(now - t0, self.js[-1] if self.js else None))
                 next_t += period
             self.n.executor.spin_once(timeout_sec=max(0.0, min(0.005, next_t - now)))
+
+    def drive_until(self, pred, torque_fn, timeout: float = 5.0) -> bool:
+        """Drive with torque_fn until pred() holds (checked every period); return pred()."""
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if pred():
+                return True
+            self.drive(0.05, torque_fn)
+        return pred()
 
     def diag_values(self, task: str) -> dict:
         for arr in reversed(self.diag):
@@ -169,23 +182,23 @@ def test_torque_gives_model_motion_and_every_stop_path(ros_node, emu):
         assert emu.snapshot()['mode'] == p.Mode.DISABLED
 
         # Emergency stop: disables while commands keep coming; released, commands drive again.
-        b.drive(0.3, lambda t, js: [0.05, 0.05])
-        assert emu.snapshot()['mode'] == p.Mode.CURRENT
+        push = (lambda t, js: [0.05, 0.05])
+        mode = (lambda m: lambda: emu.snapshot()['mode'] == m)
+        assert b.drive_until(mode(p.Mode.CURRENT), push)
         b.estop.publish(Bool(data=True))
-        b.drive(0.5, lambda t, js: [0.05, 0.05])
+        assert b.drive_until(mode(p.Mode.DISABLED), push)
+        b.drive(0.5, push)  # commands keep coming: still disabled
         assert emu.snapshot()['mode'] == p.Mode.DISABLED
         assert b.fresh_diag('commands')['emergency stop'] == 'True'
         b.estop.publish(Bool(data=False))
-        b.drive(0.3, lambda t, js: [0.05, 0.05])
-        assert emu.snapshot()['mode'] == p.Mode.CURRENT
+        assert b.drive_until(mode(p.Mode.CURRENT), push)
 
         # Live parameter changes: a valid one reaches the MCU without stopping the wheels, an
         # invalid one is refused with the parameter's name.
         res = b.set_param('current_limit', 1.5)
         assert res.successful
-        b.drive(0.3, lambda t, js: [0.05, 0.05])
-        snap = emu.snapshot()
-        assert snap['current_limit_ma'] == 1500 and snap['mode'] == p.Mode.CURRENT
+        assert b.drive_until(lambda: emu.snapshot()['current_limit_ma'] == 1500, push)
+        assert emu.snapshot()['mode'] == p.Mode.CURRENT
         res = b.set_param('watchdog_timeout', 0.01)
         assert not res.successful and 'watchdog_timeout' in res.reason
         res = b.set_param('telemetry_timeout', 0.012)
@@ -297,9 +310,12 @@ def test_corrupted_link_and_replug(ros_node, emu):
 def test_mcu_watchdog_stops_wheels_when_the_host_dies(ros_node, emu):
     b = Bench(ros_node, emu)
     node = b.start()
-    b.drive(1.0, lambda t, js: [0.05, 0.04])
-    assert emu.snapshot()['mode'] == p.Mode.CURRENT
-    node.stop(sig=signal.SIGKILL)  # no shutdown handler runs
+    try:
+        b.drive(0.5, lambda t, js: [0.05, 0.04])
+        assert b.drive_until(lambda: emu.snapshot()['mode'] == p.Mode.CURRENT,
+                             lambda t, js: [0.05, 0.04]), (node.output, b.diag_values('commands'))
+    finally:
+        node.stop(sig=signal.SIGKILL)  # no shutdown handler runs
     t0 = time.monotonic()
     while not emu.snapshot()['watchdog_tripped'] and time.monotonic() - t0 < 2.0:
         time.sleep(0.01)

@@ -124,12 +124,15 @@ def test_current_mode_motion_matches_motor_model_and_watchdog_stops(emu, host):
     # Counters crossed the int32 / uint32 wrap during the run (offsets near the limits).
     assert any(t.enc_right < 0 for t in tel) and any(t.enc_right > 0 for t in tel)
     # Stop sending: the MCU watchdog (250 ms) disables and the wheels brake to a stop.
-    stopped = time.monotonic()
-    assert host.wait(lambda: host.of(p.Telemetry)[-1].faults & p.Fault.WATCHDOG, 1.0)
-    trip = time.monotonic() - stopped
-    assert 0.2 < trip < 0.5
+    last_seq = host.link.send(p.SetCurrent(i_ma, i_ma))
+    assert host.wait(lambda: host.of(p.Telemetry)[-1].faults & p.Fault.WATCHDOG, 3.0)
+    tel = host.of(p.Telemetry)
+    seen = next(t for t in tel if t.last_seq == last_seq)       # <= 10 ms after acceptance
+    trip = next(t for t in tel if t.faults & p.Fault.WATCHDOG)  # <= 10 ms after the trip
+    gap_ms = ((trip.time_us - seen.time_us) % 2**32) * 1e-3     # MCU clock, not host timing
+    assert 250 - 10 <= gap_ms <= 250 + 10 + 1
     assert host.of(p.Telemetry)[-1].mode == p.Mode.DISABLED
-    assert host.wait(lambda: abs(emu.snapshot()['wheel_omega'][0]) < 0.05, 3.0)
+    assert host.wait(lambda: abs(emu.snapshot()['wheel_omega'][0]) < 0.05, 5.0)
     assert emu.snapshot()['watchdog_trips'] == 1
 
 
@@ -162,9 +165,9 @@ def test_faults_are_seen_by_the_host(emu, host):
     assert emu.snapshot()['rx_errors'] > 0
     emu.set_faults(corrupt_rate=0.0, rx_corrupt_rate=0.0, garbage_rate=0.0, truncate_rate=0.0,
                    drop_rate=0.0, mute=True)
-    time.sleep(0.05)
+    time.sleep(0.3)  # frames queued before the mute (at most two) are delivered
     n = len(host.of(p.Telemetry))
-    time.sleep(0.2)
+    time.sleep(0.3)
     assert len(host.of(p.Telemetry)) == n
     assert host.link.counters.timeouts >= 1
     emu.set_faults(mute=False)
@@ -190,11 +193,14 @@ def test_baud_pacing_limits_throughput(tmp_path):
             h.request(p.Hello(), timeout=2.0)
             h.request(p.SetConfig(250, 2000, 2), timeout=2.0)
             time.sleep(0.2)
-            n0, t0 = len(h.of(p.Telemetry)), time.monotonic()
+            n0 = len(h.of(p.Telemetry))
             time.sleep(1.0)
-            rate = (len(h.of(p.Telemetry)) - n0) / (time.monotonic() - t0)
+            tel = h.of(p.Telemetry)[n0:]
         finally:
             h.close()
+    # Rate in MCU time (the pacing is simulated, so this does not depend on host load).
+    span = ((tel[-1].time_us - tel[0].time_us) % 2**32) * 1e-6
+    rate = (len(tel) - 1) / span
     bound = 57600 / 10 / p.wire_size(p.Telemetry)
     assert rate <= bound * 1.05
     assert rate > 0.5 * bound

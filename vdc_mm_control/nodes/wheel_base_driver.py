@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections import deque
 import math
 import time
-from typing import Deque, Dict, List, Optional, Tuple
+from typing import Deque, Dict, List, Optional, Set, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -117,7 +117,8 @@ class WheelBaseDriver(Node):
         self.configured = False
         self.version_error = ''
         self._hello_sent = -math.inf
-        self._config_pending: Dict[int, Tuple[p.Message, float, Optional[int]]] = {}
+        # type -> (message, last send time, every seq it was sent with)
+        self._config_pending: Dict[int, Tuple[p.Message, float, Set[int]]] = {}
         self._mode_sent = -math.inf
         self._mode_request: Tuple[p.Mode, Optional[int]] = (p.Mode.DISABLED, None)
         self._mcu_mode: Optional[int] = None
@@ -262,7 +263,7 @@ class WheelBaseDriver(Node):
                             int(round(prm['current_limit'] * 1000)),
                             int(round(prm['telemetry_period'] * 1000))),
                 p.SetGains(p.Loop.CURRENT, p.to_q16(gains[0]), p.to_q16(gains[1]))]
-        self._config_pending = {m.TYPE: (m, -math.inf, None) for m in msgs}
+        self._config_pending = {m.TYPE: (m, -math.inf, set()) for m in msgs}
 
     def _wants_enabled(self, now: float) -> bool:
         if not self.configured or self.version_error:
@@ -292,9 +293,11 @@ class WheelBaseDriver(Node):
                 self.link.send(p.Hello())
                 self._hello_sent = now
             return
-        for t, (msg, sent, seq) in list(self._config_pending.items()):
+        for t, (msg, sent, seqs) in list(self._config_pending.items()):
             if now - sent >= CONFIG_RETRY:
-                self._config_pending[t] = (msg, now, self.link.send(msg))
+                # Any ACK of any copy counts (a slow round trip must not make us chase seqs).
+                seq = self.link.send(msg)
+                self._config_pending[t] = (msg, now, seqs | ({seq} if seq is not None else set()))
         if self._wants_enabled(now):
             if self._mcu_mode != p.Mode.CURRENT:
                 if now - self._mode_sent >= MODE_RETRY:
@@ -360,9 +363,13 @@ class WheelBaseDriver(Node):
                 if req_mode == p.Mode.CURRENT:
                     self._service(immediate=True)
             pending = self._config_pending.get(msg.acked_type)
-            if pending is not None and pending[2] == msg.acked_seq and \
-                    msg.status == p.AckStatus.OK:
+            if pending is not None and msg.acked_seq in pending[2]:
                 del self._config_pending[msg.acked_type]
+                if msg.status != p.AckStatus.OK:
+                    # A refused configuration leaves the MCU in an unknown state: do not drive.
+                    self.version_error = (f'MCU refused {type(pending[0]).__name__}: '
+                                          f'status {msg.status}')
+                    self.get_logger().error(self.version_error)
             if msg.status != p.AckStatus.OK:
                 self.nacks += 1
                 try:

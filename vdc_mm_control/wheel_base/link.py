@@ -63,7 +63,7 @@ class SerialLink:
         self.stamp_clock = stamp_clock
         self.on_connect = on_connect
         self.on_disconnect = on_disconnect
-        self.parser = p.FrameParser(frame_timeout=frame_timeout, synced=False)
+        self.parser = p.FrameParser(frame_timeout=frame_timeout)
         self.counters = LinkCounters()
         self.last_error = ''
         self._ser: Optional[serial.Serial] = None
@@ -142,6 +142,8 @@ class SerialLink:
 
     # ------------------------------------------------------------------ reader thread
     def _open(self) -> bool:
+        # pyserial flushes the input on open; the parser starts synced: a partial first frame
+        # fails its check (counted), while waiting for a first delimiter would lose a whole one.
         try:
             ser = serial.Serial(self.port, self.baudrate, timeout=0.02, write_timeout=0.2)
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -151,7 +153,7 @@ class SerialLink:
         with self._lock:
             self._ser = ser
             self._broken = False
-        self.parser.reset(synced=False)
+        self.parser.reset(synced=True)
         self._last_rx_seq = None
         self._connected_at = time.monotonic()
         self._silent = False
@@ -170,7 +172,7 @@ class SerialLink:
             ser.close()
         except (serial.SerialException, OSError):
             pass
-        self.parser.reset(synced=False)
+        self.parser.reset(synced=True)
         self.counters.disconnects += 1
         if self.on_disconnect is not None:
             self.on_disconnect(reason)
