@@ -80,11 +80,20 @@ def test_vdc_converges_and_adaptation_beats_fixed_parameters(true_model):
 
 
 def test_vdc_exact_model_tracks(true_model):
-    _, rms, plant = run(VdcController(true_model, adaptation_enabled=False), true_model)
+    log, rms, plant = run(VdcController(true_model, adaptation_enabled=False), true_model)
     assert rms < 0.005
-    x, y, _ = plant.base_pose()
+    x, y, yaw = plant.base_pose()
     # the base really moved (wheel rates ~ 1.5 rad/s, r = 0.05 m)
     assert np.hypot(x, y) > 0.02
+    # odometry oracle: integrating the wheel kinematics of the logged rates gives the same pose
+    m = true_model
+    r, b = m.wheel_radius, m.wheel_separation
+    pose = np.zeros(3)
+    for qd in log['qd'][:-1]:
+        v = r * (qd[0] + qd[1]) / 2
+        w = r * (qd[0] - qd[1]) / b
+        pose += T * np.array([v * np.cos(pose[2]), v * np.sin(pose[2]), w])
+    assert np.abs(log['base'][-1] - pose).max() < 0.01
 
 
 @pytest.mark.parametrize('ctrl', ['computed_torque', 'pd'])

@@ -111,12 +111,14 @@ def simulate(controller, plant: ReducedPlant, trajectory_fn: TrajectoryFn, durat
 
     trajectory_fn(t) -> (q_d, qd_d, qdd_d). effort_limits: clip the torque like the node does
     (None = unsaturated). Logged per control step k (t_k = k * control_period): t, q, qd, q_d,
-    qd_d, tau (applied), error = q_d - q, and ee (world tool position) if log_ee.
+    qd_d, tau (applied), error = q_d - q, base (x, y, yaw of the root; zeros on a fixed base),
+    and ee (world tool position) if log_ee.
     """
     steps = int(round(duration / control_period))
     n = plant.n
     log = {k: np.zeros((steps, n)) for k in ('q', 'qd', 'q_d', 'qd_d', 'tau')}
     log['t'] = np.zeros(steps)
+    log['base'] = np.zeros((steps, 3))
     if log_ee:
         log['ee'] = np.zeros((steps, 3))
     lim = None if effort_limits is None else np.asarray(effort_limits, dtype=float)
@@ -133,6 +135,7 @@ def simulate(controller, plant: ReducedPlant, trajectory_fn: TrajectoryFn, durat
         log['q_d'][k] = q_d
         log['qd_d'][k] = qd_d
         log['tau'][k] = tau
+        log['base'][k] = plant.base_pose()
         if log_ee:
             log['ee'][k] = plant.ee_position()
         plant.step(tau, control_period)
