@@ -3,6 +3,7 @@
 import math
 import time
 
+from hypothesis import given, settings, strategies as st
 import pytest
 
 from vdc_mm_control.wheel_base import protocol as p
@@ -218,3 +219,36 @@ def test_firmware_pi_is_integer_and_antiwindup():
     assert duty == (1000, -1000)
     assert abs(fw.current_pi[0].integ) <= 1000 << 16
     assert all(isinstance(v, int) for v in duty)
+
+
+def _host_messages():
+    i16 = st.integers(-32768, 32767)
+    i32 = st.integers(-2**31, 2**31 - 1)
+    return st.one_of(
+        st.builds(p.SetVelocity, i32, i32), st.builds(p.SetCurrent, i16, i16),
+        st.builds(p.SetPwm, i16, i16), st.builds(p.SetMode, st.integers(0, 255)),
+        st.builds(p.SetGains, st.integers(0, 255), i32, i32), st.just(p.ResetEncoders()),
+        st.just(p.Heartbeat()), st.builds(p.Hello, st.integers(0, 255), st.integers(0, 255)),
+        st.builds(p.SetConfig, st.integers(0, 65535), st.integers(0, 65535),
+                  st.integers(0, 255)),
+        st.builds(p.Ack, st.integers(0, 255), st.integers(0, 255), st.integers(0, 255)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(_host_messages(), st.integers(0, 20), st.integers(-5000, 5000)),
+                max_size=30))
+def test_firmware_survives_any_message_sequence(script):
+    fw = Firmware()
+    counts = 0
+    for k, (msg, ticks, current) in enumerate(script):
+        reply = fw.handle(p.Frame(k & 0xFF, msg))
+        if reply is not None:
+            assert isinstance(reply, (p.Ack, p.HelloReply))
+            p.encode(reply, 0)  # every reply fits its wire format
+        for _ in range(ticks):
+            counts += 3
+            duty = fw.tick((counts, -counts), (current, -current), 12000)
+            assert all(isinstance(d, int) and -1000 <= d <= 1000 for d in duty)
+        p.encode(fw.telemetry(), 0)
+        if fw.mode != p.Mode.DISABLED:
+            assert fw.configured
