@@ -12,7 +12,10 @@ pyserial. No radio latency is modelled. Measured:
 * telemetry throughput at the default 10 ms period and at 2 ms (faster than the line can carry
   at either rate), against the line capacity ``baud / 10 / 37`` frames/s;
 * command throughput: SET_CURRENT written as fast as possible, accepted commands per second
-  (from ``last_seq``) against ``baud / 10 / 10``.
+  (from ``last_seq``) against ``baud / 10 / 10``;
+* end to end through ROS: the real ``wheel_base_driver`` node (subprocess); a torque step
+  published on ``/wheel_base_controller/commands`` until a ``/joint_states`` message whose effort
+  (from the measured motor current) shows it arrives back in this process.
 
 Run: ``.venv/bin/python benchmarks/bench_wheel_base_link.py``.
 """
@@ -157,9 +160,78 @@ def measure(host: Probe, baud: int, n_latency: int) -> dict:
     }
 
 
+def run_ros_case(baud: int, steps: int = 40) -> dict:
+    """Torque-step latency through the driver node (emulator and node as subprocesses)."""
+    os.environ.setdefault('ROS_DOMAIN_ID', '61')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from vdc_mm_control.ros_common import qos
+
+    link = os.path.join(tempfile.mkdtemp(prefix='wb_bench_'), 'ttyBASE')
+    env = {**os.environ, 'PYTHONPATH': REPO}
+    emu = subprocess.Popen([sys.executable, '-m', 'vdc_mm_control.wheel_base.emulator',
+                            '--link', link, '--baud', str(baud)], cwd=REPO,
+                           stdout=subprocess.PIPE, text=True, env=env)
+    emu.stdout.readline()
+    drv = subprocess.Popen([sys.executable, '-m', 'vdc_mm_control.nodes.wheel_base_driver',
+                            '--ros-args', '--params-file',
+                            os.path.join(REPO, 'config', 'wheel_base_driver.yaml'),
+                            '-p', f'port:={link}', '-p', f'baudrate:={baud}'],
+                           cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+    rclpy.init()
+    node = Node('bench_wheel_base')
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    got = []
+    node.create_subscription(JointState, '/joint_states',
+                             lambda m: got.append((time.monotonic(), m.effort[0])),
+                             qos.STATE_PUB)
+    pub = node.create_publisher(Float64MultiArray, '/wheel_base_controller/commands',
+                                qos.COMMAND)
+    try:
+        end = time.monotonic() + 20.0
+        while (not got or pub.get_subscription_count() == 0) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        lat = []
+        tau = 0.05
+        for k in range(steps + 5):
+            sign = 1.0 if k % 2 == 0 else -1.0
+            t0 = time.monotonic()
+            n = len(got)
+            hit = None
+            while time.monotonic() - t0 < 0.1:
+                if (time.monotonic() - t0) % 0.02 < 0.005:
+                    pub.publish(Float64MultiArray(data=[sign * tau, sign * tau]))
+                ex.spin_once(timeout_sec=0.002)
+                if hit is None:
+                    for t, e in got[n:]:
+                        if e * sign > 0.5 * tau:
+                            hit = t - t0
+                            break
+            if k >= 5 and hit is not None:  # the first steps enable the motors
+                lat.append(hit)
+        return {'baud': baud, 'n': len(lat), 'min': min(lat), 'p50': statistics.median(lat),
+                'mean': statistics.mean(lat), 'p99': percentile(lat, 0.99), 'max': max(lat)}
+    finally:
+        pub.publish(Float64MultiArray(data=[0.0, 0.0]))
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown()
+        drv.send_signal(2)
+        drv.wait(10.0)
+        emu.terminate()
+        emu.wait(5.0)
+
+
 def main() -> None:
     """Run both baud rates and print the tables."""
     rows = [run_case(b) for b in (57600, 115200)]
+    ros_rows = [run_ros_case(b) for b in (57600, 115200)]
     print('\nCommand-to-telemetry latency (SET_CURRENT -> TELEMETRY with its last_seq), '
           '10 ms telemetry period [ms]')
     print('| baud | samples | min | p50 | mean | p99 | max | bound min | bound mean | bound max |')
@@ -178,6 +250,14 @@ def main() -> None:
         print(f"| {r['baud']} | {r['rate_default']:.1f} | {r['load_100hz']:.0%} | "
               f"{r['rate_fast']:.1f} | {r['tel_bound']:.1f} | {r['cmd_rate']:.0f} | "
               f"{r['cmd_bound']:.0f} |")
+    print('\nEnd to end through ROS: torque step on /wheel_base_controller/commands -> '
+          '/joint_states effort [ms]')
+    print('| baud | steps | min | p50 | mean | p99 | max | link bound mean |')
+    print('|---|---|---|---|---|---|---|---|')
+    for r, link in zip(ros_rows, rows):
+        print(f"| {r['baud']} | {r['n']} | {r['min'] * 1e3:.2f} | {r['p50'] * 1e3:.2f} | "
+              f"{r['mean'] * 1e3:.2f} | {r['p99'] * 1e3:.2f} | {r['max'] * 1e3:.2f} | "
+              f"{link['bound_mean'] * 1e3:.2f} |")
 
 
 if __name__ == '__main__':
