@@ -85,7 +85,7 @@ SPECS = (
     ParamSpec('odom_frame_id', 'odom', 'frame of the odometry pose'),
     ParamSpec('base_frame_id', 'base_link', 'child frame of the odometry'),
     ParamSpec('axle_position', [0.0, 0.0], 'axle midpoint in base_link (x, y) [m]', length=2,
-              min=-10.0, max=10.0),
+              min=-10.0, max=10.0, read_only=True),
     ParamSpec('slip_variance', 1e-4, 'variance of a wheel travel per metre travelled [m^2/m]',
               min=0.0, max=1.0),
     ParamSpec('velocity_variance', 1e-3, 'variance of a wheel speed [(rad/s)^2]', min=0.0,
@@ -124,7 +124,6 @@ class WheelBaseDriver(Node):
         self._mcu_mode: Optional[int] = None
         self._faults = 0
         self._last_tel: Optional[p.Telemetry] = None
-        self._last_tel_time = -math.inf
         self.watchdog_trips = 0
         self.mcu_resets = 0
         self.nacks = 0
@@ -187,7 +186,7 @@ class WheelBaseDriver(Node):
 
     def _on_params(self, names: List[str]) -> None:
         prm = self.params
-        if {'wheel_radius', 'wheel_separation', 'axle_position', 'slip_variance',
+        if {'wheel_radius', 'wheel_separation', 'slip_variance',
                 'velocity_variance'} & set(names):
             self.odom.r = prm['wheel_radius']
             self.odom.b = prm['wheel_separation']
@@ -395,7 +394,6 @@ class WheelBaseDriver(Node):
         self._last_tel = t
         self._mcu_mode = t.mode
         self._faults = t.faults
-        self._last_tel_time = rx
         self._tel_times.append(rx)
         vel_unit = p.Telemetry.VEL_UNIT
         sample, rebase = self.tracker.update(t.time_us, t.enc_right, t.enc_left,
@@ -489,6 +487,7 @@ class WheelBaseDriver(Node):
         values['command age [s]'] = age if math.isfinite(age) else 'never'
         values['emergency stop'] = self.estop
         values['current setpoint [mA]'] = str(self._command_ma)
+        values['commanded effort after limits [N m]'] = str(self._efforts)
         values['disabled because'] = self.disable_reason or '-'
         level = self.rejects.level()
         if self.estop:
