@@ -18,9 +18,10 @@ vdc_controller:
     actuator_adaptation_rate: []      # rho of [J_m, f_v, f_c, f_0]: 1 or 4 values
     adaptation_enabled: true
     parameter_bounds: 0.5             # estimates stay within nominal x [0.5, 1.5]
-    pd_kp: []                         # [] = w^2 M_ii (w = 10 rad/s, nominal inertia)
+    pd_kp: []                         # [] = w^2 M_ii (w = 20 rad/s, nominal inertia)
     pd_kd: []                         # [] = 2 w M_ii
     pd_gravity_compensation: true
+    pd_friction_compensation: false
     ct_kp: []                         # [] = 100 (w^2)
     ct_kd: []                         # [] = 20 (2 w)
     effort_limits: []                 # [] = the URDF's <limit effort>

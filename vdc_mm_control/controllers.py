@@ -25,8 +25,8 @@ class ControllerConfig:
     Everything that selects and tunes a controller (the node's parameters, minus ROS).
 
     Empty sequences mean "take the value from ``gain_set``" (VDC) or the baseline's own default
-    (PD: Kp = w^2 M_ii, Kd = 2 w M_ii; computed torque: Kp = w^2, Kd = 2 w; w = 10 rad/s; see
-    :mod:`vdc_mm_control.baselines`). ``parameter_bounds`` is the relative
+    (PD: Kp = w^2 M_ii, Kd = 2 w M_ii with w = 20 rad/s; computed torque: Kp = w^2, Kd = 2 w with
+    w = 10 rad/s; see :mod:`vdc_mm_control.baselines`). ``parameter_bounds`` is the relative
     half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]).
     """
 
@@ -43,6 +43,7 @@ class ControllerConfig:
     pd_kp: Sequence[float] = ()
     pd_kd: Sequence[float] = ()
     pd_gravity_compensation: bool = True
+    pd_friction_compensation: bool = False
     ct_kp: Sequence[float] = ()
     ct_kd: Sequence[float] = ()
     effort_limits: Optional[Sequence[float]] = field(default=None)
@@ -94,7 +95,8 @@ def build_controller(config: ControllerConfig, model: RobotModel,
         from vdc_mm_control.baselines import JointPdController
         return JointPdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),
                                  kd=_per_joint(config.pd_kd, n, 'pd_kd'),
-                                 gravity_compensation=config.pd_gravity_compensation)
+                                 gravity_compensation=config.pd_gravity_compensation,
+                                 friction_compensation=config.pd_friction_compensation)
     if config.controller_type == 'computed_torque':
         from vdc_mm_control.baselines import ComputedTorqueController
         return ComputedTorqueController(belief, kp=_per_joint(config.ct_kp, n, 'ct_kp'),

@@ -85,11 +85,12 @@ SPECS = (
     ParamSpec('adaptation_enabled', True, 'adapt the parameter estimates'),
     ParamSpec('parameter_bounds', 0.5, 'relative half-width of the estimate bounds',
               min=0.01, max=0.99, read_only=True),
-    ParamSpec('pd_kp', [], 'pd: stiffness [N m/rad], 1 or one per joint; [] = w^2 M_ii',
+    ParamSpec('pd_kp', [], 'pd: stiffness [N m/rad], 1 or one per joint; [] = w^2 M_ii, w = 20',
               type=_D, min=0.0),
     ParamSpec('pd_kd', [], 'pd: damping [N m s/rad], 1 or one per joint; [] = 2 w M_ii',
               type=_D, min=0.0),
     ParamSpec('pd_gravity_compensation', True, 'pd: add the nominal gravity torque'),
+    ParamSpec('pd_friction_compensation', False, 'pd: add the nominal joint friction torque'),
     ParamSpec('ct_kp', [], 'computed_torque: Kp [1/s^2], 1 or one per joint; [] = 100',
               type=_D, min=0.0),
     ParamSpec('ct_kd', [], 'computed_torque: Kd [1/s], 1 or one per joint; [] = 20', type=_D,
@@ -107,7 +108,8 @@ SPECS = (
 
 _GAIN_PARAMS = ('controller_type', 'gain_set', 'lambda', 'body_gain', 'platform_gain',
                 'actuator_gain', 'adaptation_rate', 'actuator_adaptation_rate', 'pd_kp', 'pd_kd',
-                'pd_gravity_compensation', 'ct_kp', 'ct_kd', 'effort_limits')
+                'pd_gravity_compensation', 'pd_friction_compensation', 'ct_kp', 'ct_kd',
+                'effort_limits')
 
 
 def _lengths_ok(values: dict, n: int) -> Optional[tuple]:
@@ -228,6 +230,7 @@ class VdcControllerNode(Node):
             adaptation_enabled=values['adaptation_enabled'],
             parameter_bounds=values['parameter_bounds'], pd_kp=values['pd_kp'],
             pd_kd=values['pd_kd'], pd_gravity_compensation=values['pd_gravity_compensation'],
+            pd_friction_compensation=values['pd_friction_compensation'],
             ct_kp=values['ct_kp'], ct_kd=values['ct_kd'],
             effort_limits=self._limits(values))
 
