@@ -279,7 +279,10 @@ def test_corrupted_link_and_replug(ros_node, emu):
         emu.unplug()
         b.drive(0.6, law)
         emu.replug()
-        b.drive(4.0, law)
+        b.drive(2.0, law)
+        # A CRC-valid frame with absurd counts (a firmware glitch): rejected, never integrated.
+        emu.inject(emu.forged_telemetry(1_000_000))
+        b.drive(2.0, law)
         wait_stationary(b, 6.0)
         assert node.running(), node.output
         link = b.fresh_diag('link')
@@ -288,6 +291,7 @@ def test_corrupted_link_and_replug(ros_node, emu):
         assert int(link['garbage_bytes']) > 0 and int(link['frames_lost']) > 0
         assert int(link['reconnects']) >= 1 and link['connected'] == 'True'
         assert int(motors['watchdog trips']) >= 1  # the MCU stopped itself while unplugged
+        assert int(b.diag_values('odometry')['rejected samples']) >= 1
         truth = emu.true_pose()
         x, y, yaw = odom_pose(b.odom[-1])
         print(f'odom error {math.hypot(x - truth[0], y - truth[1]):.4f} m, '

@@ -169,6 +169,22 @@ class WheelBaseEmulator:
         """Whether the pty exists."""
         return self._master is not None
 
+    def inject(self, data: bytes) -> None:
+        """Put raw bytes on the MCU->host line now (e.g. a forged but CRC-valid frame)."""
+        with self._lock:
+            start = max(time.monotonic(), self._tx_line_free)
+            self._tx_line_free = start + len(data) * self.byte_time
+            self._tx.append((self._tx_line_free, bytes(data)))
+
+    def forged_telemetry(self, enc_offset: int) -> bytes:
+        """Return a CRC-valid TELEMETRY frame of the current state with counts shifted."""
+        with self._lock:
+            t = self.firmware.telemetry()
+            wrap = (lambda v: (v + 2**31) % 2**32 - 2**31)
+            t = replace(t, enc_right=wrap(t.enc_right + enc_offset),
+                        enc_left=wrap(t.enc_left - enc_offset))
+            return p.encode(t, self.firmware.next_seq())
+
     def set_estop_input(self, active: bool) -> None:
         """Drive the MCU's hardware e-stop input."""
         with self._lock:
