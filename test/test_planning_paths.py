@@ -98,6 +98,12 @@ def test_malformed_waypoints_are_rejected(waypoints, index, words):
     assert words in str(err.value)
 
 
+def test_reversal_is_rejected():
+    with pytest.raises(InvalidWaypointsError) as err:
+        WaypointPath([[0.0, 0.0, 0.4], [1.0, 0.0, 0.4], [0.5, 0.0, 0.4]])
+    assert err.value.index == 1 and 'turns back' in str(err.value)
+
+
 def test_duration_must_be_positive():
     with pytest.raises(ValueError, match='duration'):
         WorkspaceTrajectory.from_waypoints(SEED, 0.0)
@@ -108,11 +114,20 @@ def test_duration_must_be_positive():
 def test_random_waypoints_interpolated(points):
     pts = np.array(points)
     assume(np.min(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > 1e-2)
-    path = WaypointPath(pts)
+    try:
+        path = WaypointPath(pts)
+    except InvalidWaypointsError as exc:
+        assert 'turns back' in str(exc)  # a reversal: oracle below
+        chords = np.diff(pts, axis=0)
+        cos = (chords[1:] * chords[:-1]).sum(axis=1) / (
+            np.linalg.norm(chords[1:], axis=1) * np.linalg.norm(chords[:-1], axis=1))
+        assert cos.min() < 0.0  # some waypoint turns back by more than 90 degrees
+        return
     np.testing.assert_allclose(path.evaluate(path.waypoint_s)[0], pts, atol=1e-9)
-    s = np.linspace(0.0, path.length, 2001)
+    s = np.linspace(0.0, path.length, 5001)
     p = path.evaluate(s)[0]
     seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    # arc length: the chords of a fine subdivision add up to the length, evenly spaced
-    assert seg.sum() == pytest.approx(path.length, rel=1e-4)
+    # arc length: chords of a fine, evenly spaced subdivision are shorter than the arcs and
+    # add up to the length
     assert np.all(seg <= s[1] - s[0] + 1e-9)
+    assert seg.sum() == pytest.approx(path.length, rel=1e-4)

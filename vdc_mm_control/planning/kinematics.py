@@ -13,6 +13,7 @@ Nothing here assumes a number of arm joints: the arm is the chain of ``arm_joint
 """
 
 from dataclasses import dataclass
+import math
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -72,21 +73,22 @@ class DiffDriveGeometry:
         what wheel odometry does on a robot.
         """
         r = self.wheel_radius
-        ur = self.wheel_sign[0] * r * dphi[0]
-        ul = self.wheel_sign[1] * r * dphi[1]
+        ur = self.wheel_sign[0] * r * float(dphi[0])
+        ul = self.wheel_sign[1] * r * float(dphi[1])
         ds = 0.5 * (ur + ul)
         dth = (ur - ul) / self.separation
-        x, y, th = pose
-        c, s = np.cos(th), np.sin(th)
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        c, s = math.cos(th), math.sin(th)
         ax, ay = self.axle
         px = x + c * ax - s * ay
         py = y + s * ax + c * ay
         half = 0.5 * dth
-        chord = ds * (np.sinc(half / np.pi))  # sin(half)/half
-        px += chord * np.cos(th + half)
-        py += chord * np.sin(th + half)
+        # chord = ds sin(half)/half (series near 0)
+        chord = ds * (math.sin(half) / half if abs(half) > 1e-4 else 1.0 - half * half / 6.0)
+        px += chord * math.cos(th + half)
+        py += chord * math.sin(th + half)
         th2 = th + dth
-        c2, s2 = np.cos(th2), np.sin(th2)
+        c2, s2 = math.cos(th2), math.sin(th2)
         return np.array([px - (c2 * ax - s2 * ay), py - (s2 * ax + c2 * ay), th2])
 
 
@@ -169,6 +171,7 @@ class MobileManipulatorKinematics:
         self.velocity_limits = np.array([v if v > 0 else np.inf for v in vel])
         self.n_wheels = len(self.wheel_joints)
         self.n_arm = len(self.arm_joints)
+        self._b = self.base.B if self.base is not None else None
         self.n = self.n_wheels + self.n_arm
 
     @property
@@ -279,21 +282,27 @@ class MobileManipulatorKinematics:
         return self._to_world(pose, f)
 
     def _to_world(self, pose: np.ndarray, f: np.ndarray) -> np.ndarray:
-        c, s = np.cos(pose[2]), np.sin(pose[2])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
         return np.array([pose[0] + c * f[0] - s * f[1], pose[1] + s * f[0] + c * f[1],
                          self.base_height + f[2]])
 
     def ee_jacobian(self, pose: np.ndarray, q_arm: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """World tool point (m) and the 3 x n Jacobian w.r.t. the joint rates (wheels, arm)."""
         f, ja = self.arm_fk_jacobian(q_arm)
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        jac = np.empty((3, self.n))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        jac = np.zeros((3, self.n))
+        nw = self.n_wheels
         if self.base is not None:
             ax, ay = self.base.axle
-            # EE velocity in base axes for unit v (at A) and unit omega
-            col_v = np.array([1.0, 0.0, 0.0])
-            col_w = np.array([-(f[1] - ay), f[0] - ax, 0.0])
-            jac[:, :2] = rot @ np.column_stack([col_v, col_w]) @ self.base.B
-        jac[:, self.n_wheels:] = rot @ ja
+            # tool-point velocity in base axes for unit v (at A): (1, 0); unit omega: z x (f - a)
+            wx, wy = -(f[1] - ay), f[0] - ax
+            b = self._b
+            for i in range(2):
+                bx = b[0, i] + wx * b[1, i]
+                by = wy * b[1, i]
+                jac[0, i] = c * bx - s * by
+                jac[1, i] = s * bx + c * by
+        jac[0, nw:] = c * ja[0] - s * ja[1]
+        jac[1, nw:] = s * ja[0] + c * ja[1]
+        jac[2, nw:] = ja[2]
         return self._to_world(pose, f), jac

@@ -29,6 +29,7 @@ violations raise errors that name the waypoint (never a silent wrong trajectory)
 """
 
 from dataclasses import dataclass, field
+import math
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -139,13 +140,13 @@ class MobileIk:
     def weighted_pinv(self, jac: np.ndarray) -> Tuple[np.ndarray, float]:
         """Damped weighted pseudo-inverse J#_W and the smallest singular value of J W^-1/2."""
         st = self.settings
-        jw = jac * np.sqrt(self._winv)[None, :]
-        smin = float(np.linalg.svd(jw, compute_uv=False)[-1])
-        lam2 = 0.0
+        wjt = self._winv[:, None] * jac.T
+        a = jac @ wjt  # = (J W^-1/2)(J W^-1/2)^T, its eigenvalues are the squared singular values
+        smin = math.sqrt(max(float(np.linalg.eigvalsh(a)[0]), 0.0))
         if smin < st.singular_threshold:
             lam2 = st.damping ** 2 * (1.0 - (smin / st.singular_threshold) ** 2) ** 2
-        a = jac @ (self._winv[:, None] * jac.T) + lam2 * np.eye(jac.shape[0])
-        return (self._winv[:, None] * jac.T) @ np.linalg.inv(a), smin
+            a = a + lam2 * np.eye(a.shape[0])
+        return np.linalg.solve(a, wjt.T).T, smin
 
     def _posture_motion(self, q_arm: np.ndarray, q_c: np.ndarray) -> np.ndarray:
         st = self.settings
@@ -158,8 +159,8 @@ class MobileIk:
         return z
 
     def rates(self, state: RobotState, p_d: np.ndarray, v_d: np.ndarray, null_scale: float,
-              q_c: np.ndarray) -> Tuple[np.ndarray, float]:
-        """Evaluate the rate law: joint velocities (rad/s), smallest singular value."""
+              q_c: np.ndarray) -> Tuple[np.ndarray, float, np.ndarray]:
+        """Evaluate the rate law: joint velocities (rad/s), smallest singular value, J#_W."""
         q_arm = self._split(state.joints)[1]
         p, jac = self.kin.ee_jacobian(state.pose, q_arm)
         jp, smin = self.weighted_pinv(jac)
@@ -167,7 +168,7 @@ class MobileIk:
         if null_scale > 0.0:
             z = self._posture_motion(q_arm, q_c)
             u += null_scale * (z - jp @ (jac @ z))
-        return u, smin
+        return u, smin, jp
 
     # -- static solve of the start point ----------------------------------------------------
     def solve_start(self, measured: RobotState, target: np.ndarray) -> RobotState:
@@ -311,7 +312,7 @@ class MobileIk:
         state = start.copy()
         total_iter = 0
         smin_min = np.inf
-        u, smin = self.rates(state, p_all[0], v_all[0], scale[0], q_c)
+        u, smin, _ = self.rates(state, p_all[0], v_all[0], scale[0], q_c)
         for k in range(n):
             poses[k], pos[k], vel[k] = state.pose, state.joints, u
             reached[k] = self.ee(state)
@@ -321,16 +322,17 @@ class MobileIk:
                 break
             h = times[k + 1] - times[k]
             pred = self.advance(state, h * u)
-            u_pred, _ = self.rates(pred, p_all[k + 1], v_all[k + 1], scale[k + 1], q_c)
+            u_pred, _, jp = self.rates(pred, p_all[k + 1], v_all[k + 1], scale[k + 1], q_c)
             delta = 0.5 * h * (u + u_pred)
             new = self.advance(state, delta)
             for it in range(st.max_iterations):
-                p, jac = kin.ee_jacobian(new.pose, self._split(new.joints)[1])
-                r = p_all[k + 1] - p
+                r = p_all[k + 1] - self.ee(new)
                 err = float(np.linalg.norm(r))
                 if err < st.tolerance:
                     break
-                jp, _ = self.weighted_pinv(jac)
+                if it == 3:  # slow convergence: refresh the Jacobian (quasi-Newton otherwise)
+                    jac = kin.ee_jacobian(new.pose, self._split(new.joints)[1])[1]
+                    jp = self.weighted_pinv(jac)[0]
                 delta = delta + jp @ r
                 new = self.advance(state, delta)
                 total_iter += 1
@@ -342,7 +344,7 @@ class MobileIk:
                         f'(residual {err * 1000:.3f} mm; singular or out of reach)',
                         traj.path.waypoints[i])
             state = new
-            u, smin = self.rates(state, p_all[k + 1], v_all[k + 1], scale[k + 1], q_c)
+            u, smin, _ = self.rates(state, p_all[k + 1], v_all[k + 1], scale[k + 1], q_c)
         return IkSolution(times=times, poses=poses, positions=pos, velocities=vel,
                           ee_desired=p_all, ee_reached=reached, comfortable_posture=q_c,
                           newton_iterations=total_iter,

@@ -19,6 +19,7 @@ _GL_X = 0.5 * (_GL_X + 1.0)
 _GL_W = 0.5 * _GL_W
 _SUBDIVISIONS = 32  # arc-length table resolution per spline segment
 MIN_SEGMENT = 1e-6  # m; closer consecutive waypoints are rejected
+MIN_SPEED = 0.05  # |dp/du| (chord-length parameter, ~1 on average) below this: a cusp
 
 
 def validate_waypoints(waypoints: Sequence[Sequence[float]]) -> np.ndarray:
@@ -73,6 +74,7 @@ class WaypointPath:
                 rhs[r] = 6.0 * ((pts[i + 1] - pts[i]) / h[i] - (pts[i] - pts[i - 1]) / h[i - 1])
             m[1:-1] = np.linalg.solve(a, rhs)
         self._m = m
+        self._check_cusps()
         # Arc-length table: _table_u[k], _table_s[k] on _SUBDIVISIONS sub-intervals per segment.
         us = [np.linspace(self._u[i], self._u[i + 1], _SUBDIVISIONS + 1)[:-1]
               for i in range(n - 1)]
@@ -82,6 +84,18 @@ class WaypointPath:
         self.length = float(self._table_s[-1])
         #: arc length (m) at each waypoint
         self.waypoint_s = self._table_s[::_SUBDIVISIONS].copy()
+
+    def _check_cusps(self) -> None:
+        """Reject paths that (nearly) stop and reverse: the tangent would flip at speed."""
+        u = np.concatenate([np.linspace(self._u[i], self._u[i + 1], 65)
+                            for i in range(len(self._h))])
+        speed = np.linalg.norm(self._eval_u(u)[1], axis=1)
+        k = int(np.argmin(speed))
+        if speed[k] < MIN_SPEED:
+            i = int(np.argmin(np.abs(self._u - u[k])))
+            raise InvalidWaypointsError(
+                'the path turns back on itself near this waypoint (a cusp: the tool would '
+                'reverse at speed); add intermediate waypoints around the turn', i)
 
     # -- spline in the chord-length parameter u --------------------------------------------
     def _segment(self, u: np.ndarray) -> np.ndarray:
