@@ -332,6 +332,33 @@ def test_mcu_watchdog_stops_wheels_when_the_host_dies(ros_node, emu):
     assert max(abs(w) for w in emu.snapshot()['wheel_omega']) <= 1e-3
 
 
+def test_mcu_reset_is_detected_without_an_odometry_jump(ros_node, emu):
+    b = Bench(ros_node, emu)
+    node = b.start()
+    try:
+        b.drive(1.5, speed_controller(lambda t: (6, 3)))
+        wait_stationary(b)
+        before = odom_pose(b.odom[-1])
+        emu.reset_mcu()  # counters restart at 0, MCU unconfigured and disabled
+        n = len(b.odom)
+        assert b.n.spin_until(lambda: b.diag_values('motors').get('MCU resets') == '1', 5.0)
+        assert b.n.spin_until(lambda: len(b.odom) > n + 20, 3.0)
+        after = odom_pose(b.odom[-1])
+        assert after == pytest.approx(before, abs=1e-9)  # re-based, not jumped
+        # The driver configured the new MCU again and drives it.
+        assert b.drive_until(lambda: emu.snapshot()['mode'] == p.Mode.CURRENT,
+                             speed_controller(lambda t: (5, 5)))
+        b.drive(1.0, speed_controller(lambda t: (5, 5)))
+        wait_stationary(b)
+        truth = emu.true_pose()
+        x, y, yaw = odom_pose(b.odom[-1])
+        assert math.hypot(x - truth[0], y - truth[1]) < 0.005
+        assert abs(wrap(yaw - truth[2])) < 0.002
+        assert emu.snapshot()['configured']
+    finally:
+        assert node.stop() == 0
+
+
 @pytest.mark.parametrize('arg, name', [('wheel_radius:=-0.1', 'wheel_radius'),
                                        ('joints:=[a]', 'joints'),
                                        ('directions:=[1.0, 0.5]', 'directions'),

@@ -169,6 +169,16 @@ class WheelBaseEmulator:
         """Whether the pty exists."""
         return self._master is not None
 
+    def reset_mcu(self) -> None:
+        """Power-cycle the MCU (brown-out): clock and encoder counters restart from 0."""
+        with self._lock:
+            cpr = self.motor.counts_per_rev
+            raw = [math.floor(a * cpr / (2.0 * math.pi)) for a in self.plant.angle]
+            fw = Firmware(self.defaults, time_us=0)
+            fw.enc_base = [-r for r in raw]
+            fw.tx_seq = self.firmware.tx_seq
+            self.firmware = fw
+
     def inject(self, data: bytes) -> None:
         """Put raw bytes on the MCU->host line now (e.g. a forged but CRC-valid frame)."""
         with self._lock:
