@@ -18,6 +18,7 @@ vdc_controller:
     actuator_adaptation_rate: []      # rho of [J_m, f_v, f_c, f_0]: 1 or 4 values
     adaptation_enabled: true
     parameter_bounds: 0.5             # estimates stay within nominal x [0.5, 1.5]
+    max_payload: 1.0                  # kg at ee_link the bounds allow (the arm's rated payload)
     pd_kp: []                         # [] = w^2 M_ii (w = 20 rad/s, nominal inertia)
     pd_kd: []                         # [] = 2 w M_ii
     pd_gravity_compensation: true

@@ -4,9 +4,11 @@ import math
 from typing import Tuple
 
 import numpy as np
+import pinocchio as pin
 
 from vdc_mm_control.exceptions import GainError
 from vdc_mm_control.model import RobotModel
+from vdc_mm_control.regressor import theta_from_inertia
 
 #: Additive floor of a bound as a fraction of the parameter's natural scale (see body_bounds).
 ZERO_MARGIN = 0.2
@@ -96,3 +98,41 @@ def projection_step(theta: np.ndarray, s: np.ndarray, rate: np.ndarray, dt: floa
     """
     kappa = ~(((theta <= lo) & (s <= 0.0)) | ((theta >= hi) & (s >= 0.0)))
     return np.clip(theta + dt * rate * kappa * s, lo, hi)
+
+
+def payload_bounds(model: RobotModel, nominal: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   max_payload: float, factor: float,
+                   samples: int = 21) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Widen (lo, hi) so that the tool body may carry an unknown payload of up to ``max_payload``.
+
+    The payload is a point mass mu in [0, max_payload] kg at the model's tool frame (``ee_frame``).
+    The body carrying the tool, with the payload lumped in (composite mass, COM and inertia about
+    the composite COM), has the parameters theta13(mu); the bounds become the union of the
+    original box and of theta13(mu) +- the usual relative half-width, over mu. The bounds then
+    contain the truth (the condition of the stability proof) for any payload up to the limit.
+    """
+    if max_payload <= 0.0:
+        return lo, hi
+    if model.ee_frame_id is None:
+        raise GainError('max_payload needs a tool frame (ee_frame) in the model')
+    pm = model.pin_model
+    frame = pm.frames[model.ee_frame_id]
+    ids = [j.pin_id for j in model.joints]
+    if frame.parentJoint not in ids:
+        raise GainError(f'the tool frame {model.ee_frame!r} is not on an actuated arm body')
+    k = ids.index(frame.parentJoint)
+    i = k + (1 if model.is_mobile else 0)
+    body = pm.inertias[frame.parentJoint]
+    point = np.array(frame.placement.translation)
+    lo, hi = lo.copy(), hi.copy()
+    sl = slice(13 * i, 13 * i + 13)
+    for mu in np.linspace(0.0, max_payload, samples):
+        total = body + pin.Inertia(float(mu), point, np.zeros((3, 3)))
+        th = theta_from_inertia(total.mass, np.array(total.lever), np.array(total.inertia))
+        half = factor * np.abs(th)
+        lo[sl] = np.minimum(lo[sl], th - half)
+        hi[sl] = np.maximum(hi[sl], th + half)
+    nonneg = np.array([0, 4, 5, 6, 10, 11, 12]) + 13 * i
+    lo[nonneg] = np.maximum(lo[nonneg], 0.0)
+    return lo, hi

@@ -27,7 +27,9 @@ class ControllerConfig:
     Empty sequences mean "take the value from ``gain_set``" (VDC) or the baseline's own default
     (PD: Kp = w^2 M_ii, Kd = 2 w M_ii with w = 20 rad/s; computed torque: Kp = w^2, Kd = 2 w with
     w = 10 rad/s; see :mod:`vdc_mm_control.baselines`). ``parameter_bounds`` is the relative
-    half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]).
+    half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]);
+    ``max_payload`` [kg] widens the bounds of the tool body for an unknown payload up to that
+    mass at the tool frame (see :func:`vdc_mm_control.adaptation.payload_bounds`).
     """
 
     controller_type: str = 'vdc'
@@ -40,6 +42,7 @@ class ControllerConfig:
     actuator_adaptation_rate: Sequence[float] = ()
     adaptation_enabled: bool = True
     parameter_bounds: float = 0.5
+    max_payload: float = 0.0
     pd_kp: Sequence[float] = ()
     pd_kd: Sequence[float] = ()
     pd_gravity_compensation: bool = True
@@ -88,9 +91,14 @@ def build_controller(config: ControllerConfig, model: RobotModel,
               else model.effort_limits)
     if config.controller_type == 'vdc':
         from vdc_mm_control.vdc import VdcController
-        gains = config.vdc_gains()
-        return VdcController(belief, gains=gains, adaptation_enabled=config.adaptation_enabled,
-                             bounds=config.parameter_bounds, effort_limits=limits)
+        from vdc_mm_control.adaptation import model_bounds, payload_bounds
+        nominal_theta = np.concatenate(list(belief.nominal_parameters().values()))
+        lo, hi = model_bounds(belief, nominal_theta, config.parameter_bounds)
+        lo, hi = payload_bounds(belief, nominal_theta, lo, hi, config.max_payload,
+                                config.parameter_bounds)
+        return VdcController(belief, gains=config.vdc_gains(),
+                             adaptation_enabled=config.adaptation_enabled, bounds=(lo, hi),
+                             effort_limits=limits)
     if config.controller_type == 'pd':
         from vdc_mm_control.baselines import JointPdController
         return JointPdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),

@@ -2,8 +2,9 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Publishers of sensor state (/joint_states, /odom): reliable so every consumer connects.
-STATE_PUB = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+#: Publishers of sensor state (/joint_states, /odom): reliable so every consumer connects; a deep
+#: history so a recorder that falls behind for a moment loses nothing.
+STATE_PUB = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 

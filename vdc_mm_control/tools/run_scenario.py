@@ -43,7 +43,7 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
     """Start the stack, record until the trajectory is over (+ settle), stop; return run info."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
@@ -56,7 +56,7 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
     rclpy.init(args=[], context=ctx)
     node = Node('vdc_run_scenario', context=ctx,
                 parameter_overrides=[Parameter('use_sim_time', value=True)])
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = EventsExecutor(context=ctx)  # the recorder must keep up with the lockstep loop
     executor.add_node(node)
     recorder = BagRecorder(node, bag_dir)
     state = {'clock': 0.0, 'end': math.inf, 'first_wall': None, 'last_wall': None,
