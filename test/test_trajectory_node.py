@@ -14,6 +14,8 @@ from nav_msgs.msg import Odometry, Path
 from node_process import NodeProcess
 import numpy as np
 import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from test_planning_ik import ARM, ARM_AT_START_EE, Oracle, P_EF, P_EI, URDF, WHEELS
@@ -130,19 +132,43 @@ def test_trajectory_over_dds(ros_node, oracle):
         np.testing.assert_allclose(oracle.replay_knots(Knots(distinct(early)[2]), POSE)[0], P_EI,
                                    atol=1e-6)
 
+        # a live change of the waypoints re-plans; an invalid one is refused, naming it
+        setter = probe.node.create_client(SetParameters, '/trajectory_node/set_parameters')
+        assert setter.wait_for_service(timeout_sec=10.0)
+        live = [0.16, -0.03, 0.41, 1.2, 0.2, 0.43]
+        res = _set(probe, setter, 'waypoints', live)
+        assert res.successful, res.reason
+        assert _wait(probe, early, 4), node.output
+        knots = oracle.replay_knots(Knots(distinct(early)[3]), POSE)
+        np.testing.assert_allclose(knots[0], live[:3], atol=1e-6)
+        np.testing.assert_allclose(knots[-1], live[3:], atol=1e-6)
+        for bad in ([0.1, 0.2, 0.3, 0.4], [0.1, 0.2, 0.3, 0.1, 0.2, 0.3]):
+            res = _set(probe, setter, 'waypoints', bad)
+            assert not res.successful and 'waypoints' in res.reason
+        probe.spin_for(0.5)
+        assert len(distinct(early)) == 4
+
         # unreachable waypoints: a clear error, on /diagnostics too, and nothing published
         diags.clear()
         path_pub.publish(make_path([(0.18, -0.03, 0.40), (1.0, 0.0, 0.95)]))
         assert probe.spin_until(lambda: _diag_error(diags), 10.0), node.output
         probe.spin_for(1.0)
-        assert len(distinct(early)) == 3
+        assert len(distinct(early)) == 4
         assert 'waypoint 1' in node.output and 'unreachable' in node.output
         message = _diag_error(diags)
         assert 'waypoint 1' in message and 'maximum height' in message
         path_pub.publish(make_path([(0.18, -0.03, 0.40), (float('nan'), 0.0, 0.4)]))
         probe.spin_for(1.0)
-        assert len(distinct(early)) == 3 and 'NaN' in node.output
+        assert len(distinct(early)) == 4 and 'NaN' in node.output
         assert node.stop() == 0
+
+
+def _set(probe, client, name, value):
+    req = SetParameters.Request()
+    req.parameters = [Parameter(name, value=value).to_parameter_msg()]
+    future = client.call_async(req)
+    assert probe.spin_until(future.done, 30.0)
+    return future.result().results[0]
 
 
 def stamp_of(msg):
