@@ -1,4 +1,4 @@
-"""``/diagnostics`` publishing (a small equivalent of diagnostic_updater) and rejected-input logs."""
+"""``/diagnostics`` publishing (a small diagnostic_updater) and logs of rejected input."""
 
 from __future__ import annotations
 

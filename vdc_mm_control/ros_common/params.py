@@ -14,8 +14,9 @@ Usage in a node::
 
 Numbers are declared with dynamic typing so that ``500`` in a YAML file is accepted for a float
 parameter (and stored as 500.0); any other wrong type, a wrong length, a value out of range, a
-non-finite number or a string outside ``choices`` raises :class:`ParameterError` at start-up (the
-process exits non-zero with the parameter's name) and is refused, with the reason, on a live change.
+non-finite number or a string outside ``choices`` raises :class:`ParameterError` at start-up
+(the process exits non-zero with the parameter's name) and is refused, with the reason, on a
+live change.
 """
 
 from __future__ import annotations
@@ -53,9 +54,9 @@ class ParamSpec:
     name: str
     default: Any
     description: str
-    type: Optional[_T] = None
-    min: Optional[float] = None
-    max: Optional[float] = None
+    type: Optional[_T] = None  # noqa: A003 - the natural keyword for callers
+    min: Optional[float] = None  # noqa: A003
+    max: Optional[float] = None  # noqa: A003
     length: Union[int, str, None] = None
     min_length: Optional[int] = None
     choices: Optional[Sequence[str]] = None
@@ -205,8 +206,8 @@ class ParameterSet:
 
     ``values`` always holds the current, validated values (numbers coerced). ``cross_check``
     receives the full candidate dict and returns ``(parameter_name, reason)`` for combinations
-    that are invalid (e.g. a gain list whose length does not match the joints), else None. ``on_change`` is called
-    with the names that changed after a live change was accepted.
+    that are invalid (e.g. a gain list whose length does not match the joints), else None.
+    ``on_change`` is called with the names that changed after a live change was accepted.
     """
 
     def __init__(self, node: Node, specs: Sequence[ParamSpec],
