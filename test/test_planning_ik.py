@@ -9,6 +9,7 @@ published wheel angles (exact arcs at the knots, fine steps along the interpolat
 import os
 import xml.etree.ElementTree as ET
 
+from hypothesis import assume, given, HealthCheck, settings, strategies as st
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -16,7 +17,7 @@ import pytest
 from urdf_factory import mobile_urdf, serial_arm_urdf, write_urdf
 from vdc_mm_control.planning import (IkSettings, InvalidWaypointsError, JointLimitError,
                                      JointTrajectorySampler, KinematicsError,
-                                     MobileManipulatorKinematics, RobotState,
+                                     MobileManipulatorKinematics, PlanningError, RobotState,
                                      TrajectoryPlanner, UnreachableWaypointError)
 from vdc_mm_control.resources import default_urdf
 
@@ -280,10 +281,10 @@ def test_waypoint_out_of_height_range(kin, point, words):
     assert err.value.index == 2 and words in str(err.value)
     zmin, zmax = planner.ik.height_range()
     # oracle: the arm stretched straight up
-    assert zmax == pytest.approx(oracle_height_up(), abs=1e-6)
+    assert zmax == pytest.approx(oracleeight_up(), abs=1e-6)
 
 
-def oracle_height_up():
+def oracleeight_up():
     o = Oracle(URDF, WHEELS, ARM)
     return o.ee(np.zeros(3), np.zeros(3))[2]
 
@@ -303,10 +304,10 @@ def test_too_fast_is_a_velocity_limit_error(kin):
 def test_height_just_below_the_maximum_is_still_planned_or_refused_loudly(kin, oracle):
     planner = TrajectoryPlanner(kin)
     with pytest.raises(UnreachableWaypointError) as err:
-        planner.plan([P_EI, (1.0, 0.0, oracle_height_up() - 5e-4)], 10.0, measured_state(), 0.02)
+        planner.plan([P_EI, (1.0, 0.0, oracleeight_up() - 5e-4)], 10.0, measured_state(), 0.02)
     assert err.value.index == 1 and 'maximum height' in str(err.value)
     # 1.5 mm below the top the arm is nearly stretched (damped), and still within 1 mm
-    result = planner.plan([P_EI, (1.0, 0.0, oracle_height_up() - 1.5e-3)], 10.0,
+    result = planner.plan([P_EI, (1.0, 0.0, oracleeight_up() - 1.5e-3)], 10.0,
                           measured_state(), 0.02)
     _check_plan(result, oracle, kin, fd_rel=5e-3)  # fast base rotations near the singularity
 
@@ -371,3 +372,31 @@ def test_fixed_base_arm(tmp_path):
         TrajectoryPlanner(kin5).plan([waypoints[0], far], 10.0, meas, 0.02)
     assert err.value.index == 1 and 'reach' in str(err.value)
     assert os.path.exists(path)
+
+
+@settings(max_examples=12, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(0.2, 0.55)),
+                min_size=1, max_size=3),
+       st.floats(8.0, 30.0))
+def test_random_waypoints_planned_within_1mm_or_refused(kin, oracle, points, duration):
+    """Never a silent wrong trajectory: either FK follows the path or a PlanningError says why."""
+    waypoints = [P_EI] + [tuple(p) for p in points]
+    assume(np.min(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)) > 0.3)
+    try:
+        result = TrajectoryPlanner(kin).plan(waypoints, duration, measured_state(), 0.05)
+    except PlanningError as exc:
+        assert isinstance(exc, (InvalidWaypointsError, UnreachableWaypointError,
+                                JointLimitError)), exc
+        if isinstance(exc, UnreachableWaypointError):
+            assert 1 <= exc.index < len(waypoints)
+        return
+    traj = result.trajectory
+    knots = oracle.replay_knots(traj, result.measured.pose)
+    desired = result.workspace.sample(traj.times)[0]
+    assert np.linalg.norm(knots - desired, axis=1).max() < 1e-6
+    assert np.all(traj.positions[:, 2:] >= kin.arm_lower)
+    assert np.all(traj.positions[:, 2:] <= kin.arm_upper)
+    assert np.all(np.abs(traj.velocities) <= kin.velocity_limits)
+    zmin, zmax = TrajectoryPlanner(kin).ik.height_range()
+    assert np.all((desired[:, 2] > zmin) & (desired[:, 2] < zmax))
