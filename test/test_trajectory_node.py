@@ -160,7 +160,31 @@ def test_trajectory_over_dds(ros_node, oracle):
         path_pub.publish(make_path([(0.18, -0.03, 0.40), (float('nan'), 0.0, 0.4)]))
         probe.spin_for(1.0)
         assert len(distinct(early)) == 4 and 'NaN' in node.output
+
+        # malformed measured states are rejected, counted on /diagnostics, never planned from
+        bad_js = make_joint_state(WHEELS + ARM, [0.0] * 5, [0.0] * 5, [0.0] * 5,
+                                  sec_to_stamp(STAMP))
+        bad_js.position = [0.0, 0.0, float('nan'), 0.0, 0.0]
+        pubs[0].publish(bad_js)
+        probe.spin_for(0.3)  # the state subscription is best effort, depth 1
+        short = make_joint_state(WHEELS + ARM, [0.0] * 4, [0.0] * 5, [0.0] * 5,
+                                 sec_to_stamp(STAMP))
+        pubs[0].publish(short)
+        probe.spin_for(0.3)
+        pubs[1].publish(make_odometry(sec_to_stamp(STAMP), float('inf'), 0.0, 0.0, 0.0, 0.0))
+        diags.clear()
+        assert probe.spin_until(lambda: _rejections(diags) == (2, 1), 10.0), _rejections(diags)
+        assert 'rejected message' in node.output
         assert node.stop() == 0
+
+
+def _rejections(diags):
+    for arr in reversed(diags):
+        for st in arr.status:
+            if st.name == 'trajectory_node: inputs':
+                kv = {v.key: v.value for v in st.values}
+                return int(kv['joint_states rejected']), int(kv['odom rejected'])
+    return None
 
 
 def _set(probe, client, name, value):
