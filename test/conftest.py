@@ -21,6 +21,15 @@ if str(REPO) not in _pp.split(os.pathsep):
 
 
 @pytest.fixture
+def short_gil_slices():
+    """Switch Python threads every 0.1 ms: an in-process emulator must answer within a few ms."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    yield
+    sys.setswitchinterval(old)
+
+
+@pytest.fixture
 def ros_context():
     """Yield an initialised rclpy Context of its own, shut down after the test."""
     import rclpy

@@ -7,7 +7,6 @@ test. The emulator runs in this process, so its control tables are inspected dir
 """
 
 import math
-import sys
 import time
 import xml.etree.ElementTree as ET
 
@@ -32,12 +31,7 @@ A_PER_UNIT = {2.0: 3.36e-3, 1.0: 4.5e-3}                 # datasheet current uni
 RPM_PER_UNIT = {2.0: 0.229, 1.0: 0.114}
 
 
-@pytest.fixture(autouse=True)
-def _short_gil_slices():
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(2e-4)     # the emulator thread must answer within a few ms
-    yield
-    sys.setswitchinterval(old)
+pytestmark = pytest.mark.usefixtures('short_gil_slices')
 
 
 def _params(link, protocol, **over):

@@ -1,7 +1,6 @@
 """The bus layer (real dynamixel-sdk) against the emulator: start-up sequence, cycle, faults."""
 
 import math
-import sys
 
 import pytest
 
@@ -17,12 +16,7 @@ INDIRECT_ADDRESS_1 = 168
 BLOCK_SOURCES = [126, 127, 128, 129, 130, 131, 132, 133, 134, 135, 70, 98, 144, 145, 146, 64]
 
 
-@pytest.fixture(autouse=True)
-def _short_gil_slices():
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)
-    yield
-    sys.setswitchinterval(old)
+pytestmark = pytest.mark.usefixtures('short_gil_slices')
 
 
 def _bus(emu, protocol=2.0, **kw):

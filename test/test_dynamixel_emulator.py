@@ -23,13 +23,7 @@ P2_PRESENT_CURRENT, P2_PRESENT_VELOCITY, P2_PRESENT_POSITION = 126, 128, 132
 P1_TORQUE_ENABLE, P1_TORQUE_MODE, P1_GOAL_TORQUE, P1_CURRENT = 24, 70, 71, 68
 
 
-@pytest.fixture(autouse=True)
-def _short_gil_slices():
-    # The SDK busy-waits holding the GIL; let the in-process emulator thread run often.
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)
-    yield
-    sys.setswitchinterval(old)
+pytestmark = pytest.mark.usefixtures('short_gil_slices')
 
 
 def _open(emu, protocol):

@@ -12,7 +12,6 @@ interchangeability check: the controller runs unchanged against the drivers.
 
 import math
 import pathlib
-import sys
 
 from builtin_interfaces.msg import Duration
 from node_process import NodeProcess
@@ -36,12 +35,7 @@ KT = 1.463                                     # config/dynamixel_arm_driver.yam
 AMPS_PER_UNIT = 3.36e-3                        # MX-64(2.0) Goal Current unit (e-Manual)
 
 
-@pytest.fixture(autouse=True)
-def _short_gil_slices():
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(2e-4)     # the emulator threads must answer within a few ms
-    yield
-    sys.setswitchinterval(old)
+pytestmark = pytest.mark.usefixtures('short_gil_slices')
 
 
 def hold(q):

@@ -27,12 +27,12 @@ import select
 import sys
 import threading
 import time
-import tty
 from typing import Deque, Dict, Iterable, List, Optional, Sequence, Tuple
 
 from vdc_mm_control.dynamixel import control_table as ct
 from vdc_mm_control.dynamixel import conversions as cv
 from vdc_mm_control.dynamixel import packets as pk
+from vdc_mm_control.pty_link import PtyPair
 
 INST_PING = 0x01
 INST_READ = 0x02
@@ -379,9 +379,7 @@ class MX64Emulator:
         self.inst_counts: Dict[int, int] = {}
         #: (time, id, address, data) of every accepted write, for checking write order
         self.write_log: Deque[Tuple[float, int, int, bytes]] = deque(maxlen=20000)
-        self._master: Optional[int] = None
-        self._slave: Optional[int] = None
-        self.port: Optional[str] = None
+        self._pty = PtyPair(link)
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
         self._bus_free = 0.0
@@ -428,38 +426,19 @@ class MX64Emulator:
         self.start()
 
     def _open_pty(self) -> None:
-        master, slave = os.openpty()
-        for fd in (master, slave):
-            try:
-                tty.setraw(fd)
-            except Exception:  # noqa: B902 - best effort, the SDK sets raw mode too
-                pass
-        os.set_blocking(master, False)
-        self._master, self._slave = master, slave
-        self.port = os.ttyname(slave)
-        if self.link:
-            tmp = f'{self.link}.tmp{os.getpid()}'
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            os.symlink(self.port, tmp)
-            os.replace(tmp, self.link)
+        self._pty.open()
 
     def _close_pty(self) -> None:
-        if self.link:
-            try:
-                if os.path.islink(self.link) and os.readlink(self.link) == self.port:
-                    os.unlink(self.link)
-            except OSError:
-                pass
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._master = self._slave = None
+        self._pty.close()
+
+    @property
+    def _master(self) -> Optional[int]:
+        return self._pty.master
+
+    @property
+    def port(self) -> Optional[str]:
+        """Return the pty slave device (what the symlink points at)."""
+        return self._pty.slave_name
 
     @property
     def device(self) -> str:

@@ -25,9 +25,9 @@ import signal
 import sys
 import threading
 import time
-import tty
 from typing import Deque, Dict, List, Optional, Tuple
 
+from vdc_mm_control.pty_link import PtyPair
 from vdc_mm_control.wheel_base import cobs
 from vdc_mm_control.wheel_base import protocol as p
 from vdc_mm_control.wheel_base.firmware import Firmware, FirmwareDefaults
@@ -101,9 +101,7 @@ class WheelBaseEmulator:
         self._rx_line_free = 0.0
         self._tx: Deque[Tuple[float, bytes]] = deque()   # (delivery time, bytes)
         self._tx_line_free = 0.0
-        self._master: Optional[int] = None
-        self._slave: Optional[int] = None
-        self.slave_name: Optional[str] = None
+        self._pty = PtyPair(link)
         self._thread: Optional[threading.Thread] = None
         self._running = False
         self._t0 = 0.0
@@ -230,39 +228,24 @@ class WheelBaseEmulator:
 
     # ------------------------------------------------------------------ pty handling
     def _open_pty(self) -> None:
-        master, slave = os.openpty()
-        tty.setraw(slave)
-        os.set_blocking(master, False)
-        self._master, self._slave = master, slave
-        self.slave_name = os.ttyname(slave)
-        if self.link:
-            tmp = f'{self.link}.tmp{os.getpid()}'
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            os.symlink(self.slave_name, tmp)
-            os.replace(tmp, self.link)
+        self._pty.open()
         self._parser.reset(synced=True)
         self._rx.clear()
         self._tx.clear()
 
     def _close_pty(self) -> None:
-        if self.link and self._master is not None:
-            try:
-                if os.path.islink(self.link) and os.readlink(self.link) == self.slave_name:
-                    os.unlink(self.link)
-            except OSError:
-                pass
-        for fd in (self._master, self._slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._master = self._slave = None
+        self._pty.close()
         self._rx.clear()
         self._tx.clear()
+
+    @property
+    def _master(self) -> Optional[int]:
+        return self._pty.master
+
+    @property
+    def slave_name(self) -> Optional[str]:
+        """Return the pty slave device (what the symlink points at)."""
+        return self._pty.slave_name
 
     # ------------------------------------------------------------------ MCU loop
     def _on_rx_error(self, kind: p.DecodeError, block: bytes) -> None:
