@@ -33,6 +33,9 @@ pybullet_sim:
     position_noise_std: 0.0           # rad
     velocity_noise_std: 0.0           # rad/s
     noise_seed: 0
+    publish_ground_truth_ee: true     # /ground_truth/end_effector (true ee_link position)
+    ee_link: ee_link
+    serialized_publish: true          # pre-serialised state messages (same bytes, less CPU)
     odom_frame: odom
     world_frame: world
     base_frame: base_link

@@ -4,6 +4,7 @@ import copy
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from node_process import NodeProcess
 import numpy as np
@@ -35,6 +36,7 @@ class Probe:
         self.js = node.subscribe(JointState, '/joint_states')
         self.odom = node.subscribe(Odometry, '/odom')
         self.truth = node.subscribe(Odometry, '/ground_truth/odom')
+        self.ee = node.subscribe(PointStamped, '/ground_truth/end_effector')
         self.clock = node.subscribe(Clock, '/clock', qos.CLOCK)
         self.diag = node.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         self.wheel = node.publisher(Float64MultiArray, '/wheel_base_controller/commands')
@@ -75,7 +77,12 @@ def test_topics_types_names_and_clock(ros_node, serialized):
     p = Probe(ros_node)
     with sim(serialized_publish=serialized, initial_base_pose=[0.5, -0.25, 0.3]) as proc:
         p.connected(proc)
-        assert ros_node.spin_until(lambda: p.odom and p.truth and p.clock and p.diag, 15.0)
+        assert ros_node.spin_until(lambda: p.odom and p.truth and p.clock and p.diag and p.ee,
+                                   15.0)
+        ee = p.ee[-1]
+        assert ee.header.frame_id == 'world'
+        # straight-up arm on base_link: 0.11 + 0.14 + 0.15 + 0.15 m above it (URDF joint origins)
+        assert (ee.point.x, ee.point.y, ee.point.z) == pytest.approx((0.5, -0.25, 0.6), abs=1e-9)
         js = p.js[-1]
         assert list(js.name) == NAMES
         assert len(js.position) == len(js.velocity) == len(js.effort) == 5

@@ -82,6 +82,24 @@ def test_loads_with_urdf_masses_and_wheels_on_ground():
         np.testing.assert_allclose(s.ee_position, [0.0, 0.0, 0.05 + 0.55], atol=1e-6)
 
 
+def test_end_effector_ground_truth_is_the_forward_kinematics():
+    model, data = pin_arm()
+    frame = model.getFrameId('ee_link')
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q_arm = rng.uniform(-1.2, 1.2, 3)
+        x, y, yaw = rng.uniform(-2.0, 2.0, 3)
+        with make(fixed_base=True, initial_base_pose=(x, y, yaw),
+                  initial_joint_positions=[0.0, 0.0, *q_arm]) as r:
+            s = r.state()
+        pin.framesForwardKinematics(model, data, q_arm)
+        p_base = data.oMf[frame].translation          # in base_link
+        c, sn = math.cos(yaw), math.sin(yaw)
+        expected = np.array([x + c * p_base[0] - sn * p_base[1],
+                             y + sn * p_base[0] + c * p_base[1], 0.05 + p_base[2]])
+        np.testing.assert_allclose(s.ee_position, expected, atol=1e-12)
+
+
 def test_contacts_carry_the_weight_and_zero_torque_keeps_it_still():
     with make() as r:
         s = r.state()

@@ -2,10 +2,10 @@
 The ``pybullet_sim`` node: the simulated robot, with the topics of both hardware drivers.
 
 Publishes, per state (one stamp, the simulated time t): ``/clock``, ``/odom`` (wheel-encoder
-odometry), ``/ground_truth/odom``, then ``/joint_states`` last (all joints, position, velocity
-and effort = the applied, clamped command). Subscribes ``/wheel_base_controller/commands`` and
-``/arm_controller/commands`` (Float64MultiArray in the order of ``wheel_joints``/``arm_joints``)
-and the latched ``/emergency_stop``.
+odometry), ``/ground_truth/odom``, ``/ground_truth/end_effector``, then ``/joint_states`` last
+(all joints, position, velocity and effort = the applied, clamped command). Subscribes
+``/wheel_base_controller/commands`` and ``/arm_controller/commands`` (Float64MultiArray in the
+order of ``wheel_joints``/``arm_joints``) and the latched ``/emergency_stop``.
 
 ``lockstep: true``: after publishing the state at t, wait for one new valid message on each
 command topic, apply them for one control period, publish the state at t + period. Without a
@@ -23,6 +23,7 @@ import struct
 import time
 from typing import Dict, List, Optional
 
+from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -112,6 +113,9 @@ SPECS = (
               read_only=True),
     ParamSpec('noise_seed', 0, 'seed of the sensor noise', min=0, read_only=True),
     ParamSpec('publish_clock', True, 'publish /clock (sim time source)', read_only=True),
+    ParamSpec('publish_ground_truth_ee', True, 'publish /ground_truth/end_effector (the true '
+              'position of ee_link in the world frame)', read_only=True),
+    ParamSpec('ee_link', 'ee_link', 'tool link for /ground_truth/end_effector', read_only=True),
     ParamSpec('serialized_publish', True, 'publish pre-serialised state messages (same bytes, '
               'a fraction of the CPU)', read_only=True),
     ParamSpec('odom_frame', 'odom', 'frame of /odom', read_only=True),
@@ -244,7 +248,8 @@ class PybulletSim(Node):
             physics_rate=v['physics_rate'], control_period=v['control_period'],
             initial_joint_positions=v['initial_joint_positions'] or None,
             initial_base_pose=v['initial_base_pose'], payload_mass=v['payload_mass'],
-            payload_link=v['payload_link'], caster_links=v['caster_links'], gui=v['gui'],
+            payload_link=v['payload_link'], ee_link=v['ee_link'],
+            caster_links=v['caster_links'], gui=v['gui'],
             fixed_base=v['fixed_base'], wheel_friction=v['wheel_friction'],
             caster_friction=v['caster_friction'], wheel_contact=v['wheel_contact'],
             joint_friction=v['joint_friction'], joint_damping=v['joint_damping'],
@@ -267,6 +272,12 @@ class PybulletSim(Node):
                           if v['publish_clock'] else None)
         self.pub_odom = self.create_publisher(Odometry, '/odom', qos.STATE_PUB)
         self.pub_truth = self.create_publisher(Odometry, '/ground_truth/odom', qos.STATE_PUB)
+        self.pub_ee = None
+        if v['publish_ground_truth_ee']:
+            if self.robot.ee_index is None:
+                raise ParameterError('ee_link', f"{v['ee_link']!r} is not a link of the URDF")
+            self.pub_ee = self.create_publisher(PointStamped, '/ground_truth/end_effector',
+                                                qos.STATE_PUB)
         self.pub_joints = self.create_publisher(JointState, '/joint_states', qos.STATE_PUB)
 
         # Latest valid command per group: (efforts, wall receive time); in lockstep only those
@@ -373,6 +384,8 @@ class PybulletSim(Node):
         ['pose.pose.orientation.' + c for c in 'xyzw'] + \
         ['twist.twist.linear.' + c for c in 'xyz'] + ['twist.twist.angular.' + c for c in 'xyz']
 
+    _EE_FIELDS = ['point.x', 'point.y', 'point.z']
+
     def _make_messages(self) -> None:
         """Allocate the outgoing messages once, and their serialised templates."""
         odom_frame, world_frame, base_frame = self._frames
@@ -383,6 +396,8 @@ class PybulletSim(Node):
         self._msg_truth = Odometry()
         self._msg_truth.header.frame_id = world_frame
         self._msg_truth.child_frame_id = base_frame
+        self._msg_ee = PointStamped()
+        self._msg_ee.header.frame_id = world_frame
         self._msg_joints = JointState()
         self._msg_joints.name = list(self.names)
         self._msg_joints.position = [0.0] * n
@@ -393,7 +408,8 @@ class PybulletSim(Node):
         if self.params['serialized_publish']:
             templates = (_CdrTemplate(self._msg_odom, self._ODOM_FIELDS),
                          _CdrTemplate(self._msg_truth, self._TRUTH_FIELDS),
-                         _CdrTemplate(self._msg_joints, joint_fields))
+                         _CdrTemplate(self._msg_joints, joint_fields),
+                         _CdrTemplate(self._msg_ee, self._EE_FIELDS))
             if all(t.ok for t in templates):
                 self._cdr = templates
             else:
@@ -414,6 +430,8 @@ class PybulletSim(Node):
             sec, nsec = stamp.sec, stamp.nanosec
             self.pub_odom.publish(self._cdr[0].pack(sec, nsec, odom))
             self.pub_truth.publish(self._cdr[1].pack(sec, nsec, truth))
+            if self.pub_ee is not None:
+                self.pub_ee.publish(self._cdr[3].pack(sec, nsec, s.ee_position.tolist()))
             self.pub_joints.publish(self._cdr[2].pack(sec, nsec, joints))
         else:
             for msg, fields, values, pub in (
@@ -423,6 +441,11 @@ class PybulletSim(Node):
                 for path, value in zip(fields, values):
                     _set_path(msg, path, value)
                 pub.publish(msg)
+            if self.pub_ee is not None:
+                m = self._msg_ee
+                m.header.stamp = stamp
+                m.point.x, m.point.y, m.point.z = s.ee_position.tolist()
+                self.pub_ee.publish(m)
             m = self._msg_joints
             m.header.stamp = stamp
             n = len(self.names)
