@@ -14,7 +14,9 @@ vdc_controller:
     body_gain: []                     # K of each arm/wheel body: 1 or 6 values
     platform_gain: []                 # K of the platform: 1 or 6 values
     actuator_gain: []                 # k_a: 1 or one per joint
-    adaptation_rate: []               # rho of the 13 inertial parameters: 1 or 13 values
+    adaptation_rate: [0.03]           # rho of the 13 inertial parameters: 1 or 13 values;
+                                      # 0.03 with max_payload 1.0 (wider bounds need a slower
+                                      # rate at 15 ms, docs/vdc_core.md), [] = gain_set (0.1)
     actuator_adaptation_rate: []      # rho of [J_m, f_v, f_c, f_0]: 1 or 4 values
     adaptation_enabled: true
     parameter_bounds: 0.5             # estimates stay within nominal x [0.5, 1.5]
