@@ -7,6 +7,7 @@ pybullet_sim:
     physics_rate: 1000.0              # Hz
     control_period: 0.015             # s, commands held this long; a whole number of physics steps
     lockstep: true                    # advance only when the commands for the current state arrived
+    lockstep_loop: waitset            # waitset (fastest) | executor (step in the command callback)
     lockstep_timeout: 0.25            # s (wall): republish the same state if no command pair came
     command_timeout: 0.5              # s (wall), lockstep: false only: older commands -> zero effort
     publish_clock: true

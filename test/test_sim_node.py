@@ -112,10 +112,12 @@ def test_topics_types_names_and_clock(ros_node, serialized):
         assert proc.stop() == 0
 
 
-@pytest.mark.parametrize('executor', ['single', 'events'])
-def test_lockstep_waits_republishes_and_advances_one_period_per_pair(ros_node, executor):
+@pytest.mark.parametrize('loop,executor', [('waitset', 'single'), ('waitset', 'events'),
+                                           ('executor', 'single'), ('executor', 'events')])
+def test_lockstep_waits_republishes_and_advances_one_period_per_pair(ros_node, loop, executor):
     p = Probe(ros_node)
-    with sim(initial_joint_positions=[0.0, 0.0, 0.2, 0.3, 0.4], executor=executor) as proc:
+    with sim(initial_joint_positions=[0.0, 0.0, 0.2, 0.3, 0.4], executor=executor,
+             lockstep_loop=loop) as proc:
         p.connected(proc)
         # no commands: the same state again and again, same stamp, same values
         assert ros_node.spin_until(lambda: len(p.js) >= 4, 10.0)
@@ -188,19 +190,19 @@ def test_emergency_stop_zeroes_efforts_until_released(ros_node):
         assert proc.stop() == 0
 
 
-def _pd_run(ros_context, name, steps=60):
+def _pd_run(ros_context, name, steps=60, **params):
     from node_process import TestNode
     node = TestNode(ros_context, name)
     try:
-        return _pd_steps(node, steps)
+        return _pd_steps(node, steps, params)
     finally:
         node.close()
 
 
-def _pd_steps(ros_node, steps):
+def _pd_steps(ros_node, steps, params):
     p = Probe(ros_node)
     out = []
-    with sim(sensor_quantization=True, payload_mass=0.3) as proc:
+    with sim(sensor_quantization=True, payload_mass=0.3, **params) as proc:
         p.connected(proc)
         s = p.js[-1]
         for _ in range(steps):
@@ -218,9 +220,9 @@ def _pd_steps(ros_node, steps):
 
 def test_lockstep_runs_are_bit_identical(ros_context):
     a = _pd_run(ros_context, 'probe_a')
-    b = _pd_run(ros_context, 'probe_b')
+    b = _pd_run(ros_context, 'probe_b', executor='events', lockstep_loop='executor')
     assert abs(a[-1][0]) > 0.001       # the robot moved
-    assert a == b
+    assert a == b                      # also across executors and loop variants
 
 
 @pytest.mark.parametrize('executor', ['single', 'events'])

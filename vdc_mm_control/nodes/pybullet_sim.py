@@ -38,7 +38,7 @@ from vdc_mm_control.ros_common import diagnostics as diag
 from vdc_mm_control.ros_common import qos
 from vdc_mm_control.ros_common.errors import MessageError, ParameterError
 from vdc_mm_control.ros_common.messages import make_odometry, parse_command, sec_to_stamp
-from vdc_mm_control.ros_common.node_main import main_for
+from vdc_mm_control.ros_common.node_main import main_for, shutdown_requested
 from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec
 from vdc_mm_control.sim import sensors
 from vdc_mm_control.sim.pybullet_robot import PybulletRobot, SimConfig, SimState
@@ -70,6 +70,9 @@ SPECS = (
               'physics steps', min=1e-4, max=1.0, read_only=True),
     ParamSpec('lockstep', True, 'advance only when the commands for the current state arrived',
               read_only=True),
+    ParamSpec('lockstep_loop', 'waitset', 'lockstep: waitset (wait on the command topics '
+              'directly, fastest) or executor (step in the command callback)',
+              choices=('waitset', 'executor'), read_only=True),
     ParamSpec('lockstep_timeout', 0.25, 'lockstep: republish the same state after this many '
               'wall seconds without a complete command pair [s]', min=0.005, max=60.0),
     ParamSpec('command_timeout', 0.5, 'real time: commands older than this give zero effort '
@@ -294,11 +297,19 @@ class PybulletSim(Node):
         self.extra_commands = 0
         self._wall_start = time.monotonic()
         self._last_pub_wall = -math.inf
-        if self.nw:
-            self.create_subscription(Float64MultiArray, '/wheel_base_controller/commands',
-                                     lambda m: self._on_command('wheel', m), qos.COMMAND)
-        self.create_subscription(Float64MultiArray, '/arm_controller/commands',
-                                 lambda m: self._on_command('arm', m), qos.COMMAND)
+        # In the wait-set lockstep loop (see run()) the command subscriptions live on a private
+        # node that no executor spins: run() waits on them directly.
+        self._fast = self.lockstep and v['lockstep_loop'] == 'waitset'
+        self._cmd_node = Node('_pybullet_sim_commands', context=self.context,
+                              start_parameter_services=False) if self._fast else self
+        self._cmd_subs = []
+        for group, topic in (('wheel', '/wheel_base_controller/commands'),
+                             ('arm', '/arm_controller/commands')):
+            if self._sizes[group]:
+                sub = self._cmd_node.create_subscription(
+                    Float64MultiArray, topic, lambda m, g=group: self._on_command(g, m),
+                    qos.COMMAND)
+                self._cmd_subs.append((group, sub))
         self.create_subscription(Bool, '/emergency_stop', self._on_estop, qos.LATCHED)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -494,9 +505,47 @@ class PybulletSim(Node):
         message = f'{total} commands rejected' if total else 'commands OK'
         return level, message, values
 
+    def run(self, executor) -> None:
+        """
+        Spin (called by run_node).
+
+        Lockstep with ``lockstep_loop: waitset``: wait directly on the two command subscriptions
+        (an rclpy wait set with nothing else in it: a fraction of an executor's per-wake cost),
+        take and handle the commands (which steps the physics and publishes), and give the
+        executor a non-blocking turn every 10 ms for timers, parameters and the e-stop.
+        Otherwise: the executor alone, the step happening inside the command callback.
+        """
+        import rclpy
+        if not self._fast:
+            while rclpy.ok() and not shutdown_requested():
+                executor.spin_once(timeout_sec=0.05)
+            return
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        subs = self._cmd_subs
+        wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, self.context.handle)
+        service_period = 0.01
+        next_service = 0.0
+        while rclpy.ok() and not shutdown_requested():
+            wait_set.clear_entities()
+            for _, sub in subs:
+                wait_set.add_subscription(sub.handle)
+            wait_set.wait(int(service_period * 1e9))
+            ready = wait_set.get_ready_entities('subscription')
+            for group, sub in subs:
+                if sub.handle.pointer in ready:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is not None:
+                        self._on_command(group, taken[0])
+            now = time.monotonic()
+            if now >= next_service:
+                next_service = now + service_period
+                executor.spin_once(timeout_sec=0.0)
+
     def shutdown_safely(self) -> None:
         """Stop stepping and close the physics client."""
         self.timer.cancel()
+        if self._cmd_node is not self:
+            self._cmd_node.destroy_node()
         self.robot.close()
 
 
