@@ -129,6 +129,14 @@ def _lengths_ok(values: dict, n: int) -> Optional[tuple]:
     return None
 
 
+def _remember(history: 'OrderedDict[int, np.ndarray]', stamp, value: np.ndarray,
+              size: int = 2000) -> None:
+    """Keep ``value`` under ``stamp`` [ns] in a bounded history (oldest dropped)."""
+    history[stamp.sec * 1_000_000_000 + stamp.nanosec] = np.array(value, dtype=float)
+    while len(history) > size:
+        history.popitem(last=False)
+
+
 class VdcControllerNode(Node):
     """Thin ROS wrapper around :mod:`vdc_mm_control.vdc` and the baselines."""
 
@@ -168,6 +176,7 @@ class VdcControllerNode(Node):
         self.traj_times: Optional[np.ndarray] = None
         self.odom_pose: Optional[np.ndarray] = None
         self.odom_by_stamp: 'OrderedDict[int, np.ndarray]' = OrderedDict()
+        self.wheels_by_stamp: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self.estop = False
         self.enabled = True
         self.last_t: Optional[float] = None
@@ -278,6 +287,8 @@ class VdcControllerNode(Node):
         except MessageError as exc:
             self.reject_js.reject(str(exc))
             return
+        if hits and self.n_wheels:
+            _remember(self.wheels_by_stamp, msg.header.stamp, self.states.position[:self.n_wheels])
         if hits and self.params['control_mode'] == 'on_state':
             self._step_on_state(stamp_to_sec(msg.header.stamp))
 
@@ -289,10 +300,7 @@ class VdcControllerNode(Node):
             self.odom_pose = pose
             # a short history by stamp, so the monitor pairs each joint state with the odometry
             # of the same instant whatever order DDS delivers them in (lockstep determinism)
-            self.odom_by_stamp[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] \
-                = pose
-            while len(self.odom_by_stamp) > 2000:
-                self.odom_by_stamp.popitem(last=False)
+            _remember(self.odom_by_stamp, msg.header.stamp, pose)
 
     def _odom_at(self, t_ns: int) -> Optional[np.ndarray]:
         """Return the odometry pose stamped ``t_ns``, else the latest one (None: none yet)."""
@@ -445,10 +453,13 @@ class VdcControllerNode(Node):
         if self.traj_pose0 is None:
             # trajectory_node plans from the measured state and stamps the trajectory with that
             # state's time: integrate the desired wheel angles from the odometry of that instant.
+            # The planned path starts at the measured wheel angles of that instant (q_d(0) may
+            # already include a turn in place when the planner had to turn the base first).
             t_ns = int(round(self.traj_stamp * 1e9))
             self.traj_pose0 = self._odom_at(t_ns).copy()
             self._pose_d = self.traj_pose0.copy()
-            self._phi_d = np.array(self.sampler.sample(0.0)[0][:self.n_wheels])
+            self._phi_d = self.wheels_by_stamp.get(
+                t_ns, np.array(self.sampler.sample(0.0)[0][:self.n_wheels])).copy()
         phi = np.asarray(q_d[:self.n_wheels])
         self._pose_d = self.kin.base.integrate(self._pose_d, phi - self._phi_d)
         self._phi_d = phi.copy()
