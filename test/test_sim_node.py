@@ -2,6 +2,7 @@
 
 import copy
 import math
+import os
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
@@ -247,6 +248,9 @@ def test_real_time_mode_times_out_stale_commands(ros_node, executor):
     ({'arm_joints': ['arm_joint_1', 'bogus']}, 'arm_joints'),
     ({'robot_description_file': '/nonexistent.urdf'}, 'robot_description_file'),
     ({'payload_mass': -1.0}, 'payload_mass'),
+    ({'joints': ['arm_joint_1']}, 'joints'),
+    pytest.param({'gui': True}, 'gui', marks=pytest.mark.skipif(
+        bool(os.environ.get('DISPLAY')), reason='a display is available')),
 ])
 def test_bad_parameters_fail_at_start_naming_the_parameter(params, name):
     proc = NodeProcess('pybullet_sim', params=params).start()

@@ -56,6 +56,13 @@ def _file_exists(path: str) -> Optional[str]:
     return None
 
 
+def _display_available(gui: bool) -> Optional[str]:
+    # pybullet's GUI connect() exits the process when there is no X server: check first.
+    if gui and not (os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')):
+        return 'needs a display, but $DISPLAY is not set'
+    return None
+
+
 SPECS = (
     ParamSpec('robot_description_file', '', 'URDF path (empty: the package URDF)',
               read_only=True, check=_file_exists),
@@ -77,7 +84,8 @@ SPECS = (
               'wall seconds without a complete command pair [s]', min=0.005, max=60.0),
     ParamSpec('command_timeout', 0.5, 'real time: commands older than this give zero effort '
               '[s, wall]', min=0.001, max=60.0),
-    ParamSpec('gui', False, 'open the pybullet window', read_only=True),
+    ParamSpec('gui', False, 'open the pybullet window (needs a display)', read_only=True,
+              check=_display_available),
     ParamSpec('fixed_base', False, 'weld the base to the world (arm-only studies)',
               read_only=True),
     ParamSpec('payload_mass', 0.0, 'unmodelled mass rigidly fixed at payload_link [kg]',
