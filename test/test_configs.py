@@ -1,6 +1,8 @@
 """
-The shipped configuration: every YAML key is a declared parameter with a valid value, and the
-stack description that ``vdc_stack``, ``vdc_run_scenario`` and ``launch/sim.launch.py`` share.
+The shipped configuration and the stack description.
+
+Every YAML key must be a declared parameter with a valid value, and the stack description that
+``vdc_stack``, ``vdc_run_scenario`` and ``launch/sim.launch.py`` share must resolve.
 
 ROS 2 silently ignores a parameter that a node does not declare, so a typo in a YAML file would
 otherwise go unnoticed; here each key is checked against the node's ``SPECS``.
@@ -10,13 +12,12 @@ import importlib
 import pathlib
 
 import pytest
-import yaml
-
 from vdc_mm_control.ros_common.node_main import EXECUTOR_SPEC
 from vdc_mm_control.ros_common.params import check_value, coerce
 from vdc_mm_control.tools.stack_description import (load_stack, merged_parameters,
                                                     NODE_MODULES, overrides_yaml,
                                                     parse_overrides)
+import yaml
 
 CONFIG = pathlib.Path(__file__).resolve().parent.parent / 'config'
 COMMON = {'use_sim_time', 'executor', 'qos_overrides'}
