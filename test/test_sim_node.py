@@ -4,7 +4,7 @@ import copy
 import math
 import os
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from node_process import NodeProcess
@@ -163,16 +163,11 @@ def test_bad_commands_are_rejected_reported_and_never_applied(ros_node):
             return (values.get('/wheel_base_controller/commands rejected') == '1'
                     and values.get('/arm_controller/commands rejected') == '2')
         assert ros_node.spin_until(reported, 10.0), [a.status for a in p.diag[-2:]]
-        assert p.status('commands').level == qos_level_warn()
+        assert p.status('commands').level == DiagnosticStatus.WARN
         assert 'rejected message' in proc.output
         s = p.step([0.1, 0.1], [0.0, 9.0, 0.0])     # valid; arm 2 beyond its 6 N·m limit
         np.testing.assert_allclose(s.effort, [0.1, 0.1, 0.0, 6.0, 0.0])
         assert proc.stop() == 0
-
-
-def qos_level_warn():
-    from diagnostic_msgs.msg import DiagnosticStatus
-    return DiagnosticStatus.WARN
 
 
 def test_emergency_stop_zeroes_efforts_until_released(ros_node):
@@ -239,6 +234,20 @@ def test_real_time_mode_times_out_stale_commands(ros_node, executor):
         t0 = stamp_to_sec(p.js[-1].header.stamp)
         assert ros_node.spin_until(lambda: stamp_to_sec(p.js[-1].header.stamp) > t0 + 0.1, 5.0)
         assert proc.stop() == 0
+
+
+def test_a_second_joint_states_publisher_is_an_error(ros_node):
+    p = Probe(ros_node)
+    with sim() as first, sim() as second:
+        p.connected(first)
+
+        def flagged():
+            st = p.status('simulation')
+            return st is not None and st.level == DiagnosticStatus.ERROR and \
+                'other node(s) publish /joint_states' in st.message
+        assert ros_node.spin_until(flagged, 15.0), [a.status for a in p.diag[-2:]]
+        assert 'other publisher(s) of /joint_states' in first.output + second.output
+        assert first.stop() == 0 and second.stop() == 0
 
 
 @pytest.mark.parametrize('params,name', [

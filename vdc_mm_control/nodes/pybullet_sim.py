@@ -303,6 +303,7 @@ class PybulletSim(Node):
         self.steps = 0
         self.stale_steps = 0
         self.extra_commands = 0
+        self._warned_other = False
         self._wall_start = time.monotonic()
         self._last_pub_wall = -math.inf
         # In the wait-set lockstep loop (see run()) the command subscriptions live on a private
@@ -495,6 +496,17 @@ class PybulletSim(Node):
                   'lockstep': self.lockstep, 'republished_states': self.republished,
                   'extra_commands': self.extra_commands, 'stale_steps': self.stale_steps,
                   'emergency_stop': self.estop}
+        others = self.count_publishers('/joint_states') - 1
+        values['other /joint_states publishers'] = others
+        if others > 0:
+            # e.g. a sim left over from an earlier run on the same ROS_DOMAIN_ID
+            level = diag.ERROR
+            message += f', {others} other node(s) publish /joint_states: states get mixed'
+            if not self._warned_other:
+                self._warned_other = True
+                self.get_logger().error(
+                    f'{others} other publisher(s) of /joint_states on this domain: the '
+                    'controller will mix their states with ours (a leftover simulator?)')
         for name, count in zip(self.names, self.robot.clamp_counts):
             values[f'{name} clamped'] = int(count)
         if self.robot.clamp_counts.any() and level == diag.OK:
