@@ -100,3 +100,14 @@ def test_run_folder_has_bag_and_figures(two_runs):
         for conn, _, raw in reader.messages():
             reader.deserialize(raw, conn.msgtype)
     assert os.path.getsize(run / 'metrics.json') > 0
+
+
+def test_unplannable_scenario_fails_with_the_planners_reason(tmp_path):
+    cmd = [sys.executable, '-m', 'vdc_mm_control.tools.run_scenario', '--results',
+           str(tmp_path), '--name', 'too_fast', '--plan-timeout', '15',
+           '--set', 'trajectory_node.duration=2.0']   # 7.7 m in 2 s: beyond the wheel speed
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                          cwd=str(pathlib.Path(__file__).resolve().parent.parent))
+    assert proc.returncode == 1
+    assert 'no trajectory within 15 s' in proc.stderr
+    assert 'beyond its limit' in proc.stderr, proc.stderr

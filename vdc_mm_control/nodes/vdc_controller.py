@@ -41,7 +41,8 @@ from vdc_mm_control.resources import default_urdf
 from vdc_mm_control.ros_common import diagnostics as diag
 from vdc_mm_control.ros_common import qos
 from vdc_mm_control.ros_common.errors import MessageError, ParameterError, StartupError
-from vdc_mm_control.ros_common.messages import (JointStateCache, make_command, make_joint_state,
+from vdc_mm_control.ros_common.messages import (Float64ArrayTemplate, JointStateCache,
+                                                make_command, make_joint_state,
                                                 quaternion_to_yaw, sec_to_stamp, stamp_to_sec)
 from vdc_mm_control.ros_common.node_main import main_for
 from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec
@@ -202,6 +203,7 @@ class VdcControllerNode(Node):
         self.pub_theta = self.create_publisher(Float64MultiArray, '~/parameter_estimates',
                                                qos.MONITOR)
         self._theta_msg = self._estimates_template()
+        self._theta_cdr = Float64ArrayTemplate(self._theta_msg, len(self._theta_msg.layout.dim))
 
         state_qos = qos.STATE_PUB  # reliable: a lockstep step must not be lost
         self.create_subscription(JointState, '/joint_states', self._on_joint_state, state_qos)
@@ -362,6 +364,11 @@ class VdcControllerNode(Node):
         if self.sampler is None:
             self.output_reason = 'waiting for a trajectory'
             return  # lockstep: nothing before the trajectory, so the run is deterministic
+        if self.pub_arm.get_subscription_count() == 0 or (
+                self.n_wheels and self.pub_wheel.get_subscription_count() == 0):
+            # an answer nobody receives would be lost, and this stamp never answered again
+            self.output_reason = 'waiting for subscribers of the command topics'
+            return
         age = t - self.states.oldest_stamp()
         self._control(t, age)
 
@@ -430,8 +437,12 @@ class VdcControllerNode(Node):
         self.pub_effort.publish(make_joint_state(self.names, q, qd, tau, stamp))
         self.pub_error.publish(make_joint_state(self.names, q_d - q, qd_d - qd, zeros, stamp))
         if hasattr(self.controller, 'parameter_vector'):
-            self._theta_msg.data = self.controller.parameter_vector.tolist()
-            self.pub_theta.publish(self._theta_msg)
+            theta = self.controller.parameter_vector
+            if self._theta_cdr.ok and theta.size == self._theta_cdr.size:
+                self.pub_theta.publish(self._theta_cdr.pack(theta))  # the layout pre-serialised
+            else:
+                self._theta_msg.data = theta.tolist()
+                self.pub_theta.publish(self._theta_msg)
         nw = self.n_wheels
         pose_now = self._odom_at(stamp.sec * 1_000_000_000 + stamp.nanosec) if nw \
             else np.zeros(3)

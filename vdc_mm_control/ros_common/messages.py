@@ -160,3 +160,30 @@ def make_odometry(stamp: Time, x: float, y: float, yaw: float, v: float, w: floa
     msg.pose.covariance = pc
     msg.twist.covariance = tc
     return msg
+
+
+class Float64ArrayTemplate:
+    """
+    A Float64MultiArray with a fixed layout, serialised once; each publication appends new data.
+
+    Converting a message with many labelled ``layout.dim`` entries costs rclpy ~80 us per
+    publish (98 estimates); with the layout serialised once only the doubles are written. The
+    template is verified by a round trip at construction (``ok``); publish ``pack(values)`` with
+    ``publisher.publish(bytes)``.
+    """
+
+    def __init__(self, prototype: Float64MultiArray, size: int) -> None:
+        from rclpy.serialization import deserialize_message, serialize_message
+        msg = Float64MultiArray()
+        msg.layout = prototype.layout
+        msg.data = [0.0] * size
+        raw = serialize_message(msg)
+        self.size = size
+        self._head = raw[:len(raw) - 8 * size]
+        probe = np.arange(size, dtype=float) * 0.5 - 1.0
+        back = deserialize_message(self.pack(probe), Float64MultiArray)
+        self.ok = list(back.data) == probe.tolist() and back.layout == msg.layout
+
+    def pack(self, values) -> bytes:
+        """Return the serialised message holding ``values`` (little-endian CDR doubles)."""
+        return self._head + np.asarray(values, dtype='<f8').tobytes()

@@ -17,6 +17,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 import time
 from typing import Dict, Optional, Sequence
@@ -39,7 +40,7 @@ def _entry(entries: Sequence[NodeEntry], name: str) -> Optional[NodeEntry]:
 
 
 def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle: float,
-               timeout: float) -> Dict[str, object]:
+               timeout: float, plan_timeout: float = 60.0) -> Dict[str, object]:
     """Start the stack, record until the trajectory is over (+ settle), stop; return run info."""
     import rclpy
     from rclpy.context import Context
@@ -79,6 +80,12 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
             state['duration'] = last.sec + 1e-9 * last.nanosec
             state['end'] = start + state['duration'] + settle
 
+    stop = {'requested': False}
+
+    def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop['requested'] = True   # checked by the loop: the stack is always stopped
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     node.create_subscription(Clock, '/clock', on_clock, qos.CLOCK)
     node.create_subscription(JointTrajectory, '/vdc_controller/joint_trajectory', on_traj,
                              qos.LATCHED)
@@ -105,14 +112,17 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
         while time.monotonic() < t_settle:
             executor.spin_once(timeout_sec=0.05)
         stack.start()
+        planned_by = time.monotonic() + plan_timeout
         while not failed and state['clock'] < state['end']:
             executor.spin_once(timeout_sec=0.05)
             failed = stack.failed()
-            if failed:
-                break
-            if time.monotonic() - wall0 > timeout:
+            if stop['requested']:
+                failed = failed or ['interrupted']
+            elif state['duration'] is None and time.monotonic() > planned_by:
+                failed = [f'no trajectory within {plan_timeout:.0f} s (see '
+                          f'{os.path.join(log_dir, "trajectory_node.log")})']
+            elif time.monotonic() - wall0 > timeout:
                 failed = [f'timeout after {timeout:.0f} s wall (sim time {state["clock"]:.2f} s)']
-                break
     finally:
         codes = stack.stop()
         # let the last messages in, then close the bag
@@ -157,7 +167,7 @@ def analyse(bag_dir: str, out_dir: str, entries: Sequence[NodeEntry], info: Dict
         window = info['trajectory_duration_s'] + info['settle_s']
     series = align(data, kin.arm_fk, len(wheels), window)
     out = metrics(series, joint_names=wheels + arm)
-    steps = data.counts.get('/vdc_controller/commanded_efforts', 0)
+    steps = data.counts.get('/arm_controller/commands', 0)  # monitoring may be decimated
     run_wall = info.get('run_wall_time_s') or info['wall_time_s']
     out.update({
         'controller_type': cparams.get('controller_type', 'vdc'),
@@ -182,6 +192,15 @@ def analyse(bag_dir: str, out_dir: str, entries: Sequence[NodeEntry], info: Dict
     return out
 
 
+def _errors(log_dir: str) -> list:
+    """Return the ERROR/FATAL lines of the node logs (what to show when a run fails)."""
+    lines = []
+    for name in sorted(os.listdir(log_dir)) if os.path.isdir(log_dir) else []:
+        with open(os.path.join(log_dir, name)) as f:
+            lines += [f'{name}: {ln.strip()}' for ln in f if 'ERROR' in ln or 'FATAL' in ln]
+    return lines
+
+
 def main(argv: Optional[Sequence[str]] = None) -> None:
     """Run the main job."""
     parser = argparse.ArgumentParser(description=__doc__,
@@ -194,6 +213,8 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     parser.add_argument('--settle', type=float, default=2.0,
                         help='simulated seconds to keep running after the trajectory ends')
     parser.add_argument('--timeout', type=float, default=900.0, help='wall-clock limit [s]')
+    parser.add_argument('--plan-timeout', type=float, default=60.0,
+                        help='wall seconds to wait for the trajectory before giving up')
     args = parser.parse_args(argv)
     overrides = list(args.overrides)
     if args.controller_type:
@@ -209,10 +230,12 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     print(f'vdc_run_scenario: {[e.executable for e in entries]} on {args.scenario} '
           f'{overrides or ""} -> {out_dir}', flush=True)
     info = record_run(entries, bag_dir, os.path.join(out_dir, 'logs'), args.settle,
-                      args.timeout)
+                      args.timeout, args.plan_timeout)
     if info['failed']:
         print(f'vdc_run_scenario: FAILED: {info["failed"]}; node logs in {out_dir}/logs',
               file=sys.stderr)
+        for line in _errors(os.path.join(out_dir, 'logs')):
+            print(f'  {line}', file=sys.stderr)
         sys.exit(1)
     result = analyse(bag_dir, out_dir, entries, info, title=name)
     bad = {k: v for k, v in info['exit_codes'].items() if v != 0}
