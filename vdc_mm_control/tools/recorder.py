@@ -9,7 +9,7 @@ the recorder's clock (simulated time when ``use_sim_time`` is set).
 from __future__ import annotations
 
 import threading
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
@@ -62,7 +62,7 @@ class BagRecorder:
         self._closed = False
         store = get_typestore(Stores.ROS2_JAZZY)
         self.counts: Dict[str, int] = {}
-        self._subs: List = []
+        self._subs: Dict[str, object] = {}
         for topic, msg_type, latched in topics:
             conn = self._writer.add_connection(topic, type_name(msg_type), typestore=store)
             self.counts[topic] = 0
@@ -71,8 +71,12 @@ class BagRecorder:
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                                          else DurabilityPolicy.VOLATILE))
-            self._subs.append(node.create_subscription(
-                msg_type, topic, self._callback(topic, conn), qos, raw=True))
+            self._subs[topic] = node.create_subscription(
+                msg_type, topic, self._callback(topic, conn), qos, raw=True)
+
+    def matched(self, topic: str) -> int:
+        """Return how many publishers the recording subscription of ``topic`` has matched."""
+        return self._subs[topic].get_publisher_count()
 
     def _callback(self, topic: str, conn):
         def write(data: bytes) -> None:
@@ -89,6 +93,6 @@ class BagRecorder:
             if self._closed:
                 return
             self._closed = True
-            for sub in self._subs:
+            for sub in self._subs.values():
                 self._node.destroy_subscription(sub)
             self._writer.close()

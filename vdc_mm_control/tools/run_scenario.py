@@ -102,11 +102,13 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
         gate = [t for t in GATE_TOPICS if t.split('/')[1] != 'vdc_controller'
                 or 'vdc_controller' in stack.names]
         deadline = time.monotonic() + 60.0
-        while any(node.count_publishers(t) == 0 for t in gate) and not stack.failed():
+        # matched (not merely discovered) publishers: a volatile message sent before the
+        # match would never reach the bag
+        while any(recorder.matched(t) == 0 for t in gate) and not stack.failed():
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 failed = [f'no publishers after 60 s on '
-                          f'{[t for t in gate if node.count_publishers(t) == 0]}']
+                          f'{[t for t in gate if recorder.matched(t) == 0]}']
                 break
         t_settle = time.monotonic() + 0.5
         while time.monotonic() < t_settle:
@@ -167,7 +169,11 @@ def analyse(bag_dir: str, out_dir: str, entries: Sequence[NodeEntry], info: Dict
         window = info['trajectory_duration_s'] + info['settle_s']
     series = align(data, kin.arm_fk, len(wheels), window)
     out = metrics(series, joint_names=wheels + arm)
-    steps = data.counts.get('/arm_controller/commands', 0)  # monitoring may be decimated
+    # one control step per simulated state after the first command (commands have a depth-1
+    # history and monitoring may be decimated, so neither count is exact in the bag)
+    first = min(data.ee_desired) if data.ee_desired else 0
+    steps = max(data.counts.get('/arm_controller/commands', 0),
+                sum(1 for stamp in data.joints if stamp >= first))
     run_wall = info.get('run_wall_time_s') or info['wall_time_s']
     out.update({
         'controller_type': cparams.get('controller_type', 'vdc'),
