@@ -30,7 +30,7 @@ echo "bootstrap: installing pinned requirements (about a minute on a fresh machi
 pipq() {
   # pip, quiet, without this machine's harmless 'Location ... is ignored' index warnings
   "$VENV/bin/python" -m pip --disable-pip-version-check "$@" 2>&1 \
-    | grep -v -E "is ignored|Editable installation|careful with folders|same name as your package|\*\*\*\*|^ *!!|WheelFile|^ *$" || true
+    | grep -v -E "is ignored|Editable installation|careful with folders|same name as your package|name as your package|\*\*\*\*|^ *!!|WheelFile|^ *$" || true
   return "${PIPESTATUS[0]}"
 }
 pipq install --quiet --upgrade pip
