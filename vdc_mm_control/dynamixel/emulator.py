@@ -664,14 +664,7 @@ class MX64Emulator:
             addr, length = p[0] | p[1] << 8, p[2] | p[3] << 8
             ids = list(p[4:])
             if code == INST_SYNC_READ:
-                t = now
-                for i in ids:
-                    s = self._reply_servo(i, now)
-                    if s is None:
-                        continue
-                    with self.lock:
-                        pkt = self._status(s, 0, s.read(addr, length))
-                    t = self._send(i, pkt, t, s)
+                self._reply_reads([(i, addr, length) for i in ids], now)
             else:
                 slots = []
                 rdt = 0
@@ -690,16 +683,8 @@ class MX64Emulator:
                 self.stats['replies'] += 1
             return
         if code == INST_BULK_READ:
-            t = now
-            for k in range(0, len(p) - 4, 5):
-                i = p[k]
-                addr, length = p[k + 1] | p[k + 2] << 8, p[k + 3] | p[k + 4] << 8
-                s = self._reply_servo(i, now)
-                if s is None:
-                    continue
-                with self.lock:
-                    pkt = self._status(s, 0, s.read(addr, length))
-                t = self._send(i, pkt, t, s)
+            self._reply_reads([(p[k], p[k + 1] | p[k + 2] << 8, p[k + 3] | p[k + 4] << 8)
+                               for k in range(0, len(p) - 4, 5)], now)
             return
         targets = (sorted(self.servos) if inst.dxl_id == pk.BROADCAST_ID else [inst.dxl_id])
         t = now
@@ -730,6 +715,17 @@ class MX64Emulator:
             if reply is not None and (inst.dxl_id != pk.BROADCAST_ID or code == INST_PING):
                 t = self._send(i, reply, t, s)
 
+    def _reply_reads(self, reads, now: float) -> None:
+        """Answer (id, address, length) reads one status packet each, in order (SYNC/BULK)."""
+        t = now
+        for i, addr, length in reads:
+            s = self._reply_servo(i, now)
+            if s is None:
+                continue
+            with self.lock:
+                pkt = self._status(s, 0, s.read(addr, length))
+            t = self._send(i, pkt, t, s)
+
     # P1 ------------------------------------------------------------------------------------
     def _handle_p1(self, inst: pk.Instruction, now: float) -> None:
         p = inst.params
@@ -742,16 +738,9 @@ class MX64Emulator:
                     if s is not None:
                         self._write(s, addr, p[k + 1:k + 1 + length], now)
             return
-        if code == INST_BULK_READ and len(p) >= 1:
-            t = now
-            for k in range(1, len(p) - 2, 3):
-                length, i, addr = p[k], p[k + 1], p[k + 2]
-                s = self._reply_servo(i, now)
-                if s is None:
-                    continue
-                with self.lock:
-                    pkt = self._status(s, 0, s.read(addr, length))
-                t = self._send(i, pkt, t, s)
+        if code == INST_BULK_READ and len(p) >= 1:   # [length, id, address] per servo
+            self._reply_reads([(p[k + 1], p[k + 2], p[k]) for k in range(1, len(p) - 2, 3)],
+                              now)
             return
         if inst.dxl_id == pk.BROADCAST_ID:
             with self.lock:
