@@ -10,8 +10,10 @@ the figures, and the lockstep simulation must make the two runs' metrics identic
 import json
 import os
 import pathlib
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -111,3 +113,26 @@ def test_unplannable_scenario_fails_with_the_planners_reason(tmp_path):
     assert proc.returncode == 1
     assert 'no trajectory within 15 s' in proc.stderr
     assert 'beyond its limit' in proc.stderr, proc.stderr
+
+
+def test_sigterm_stops_the_whole_stack(tmp_path):
+    cmd = [sys.executable, '-m', 'vdc_mm_control.tools.run_scenario', '--results',
+           str(tmp_path), '--name', 'stopped', '--set', 'trajectory_node.duration=40.0']
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=str(pathlib.Path(__file__).resolve().parent.parent))
+    try:
+        planner_log = tmp_path / 'stopped' / 'logs' / 'trajectory_node.log'
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and 'planned' not in (
+                planner_log.read_text() if planner_log.exists() else ''):
+            time.sleep(0.2)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1 and 'interrupted' in err, err
+    # the nodes got their parameter files from the run folder: none of them may survive
+    left = subprocess.run(['pgrep', '-f', str(tmp_path)], capture_output=True, text=True)
+    assert left.stdout.strip() == '', left.stdout

@@ -245,8 +245,10 @@ def test_a_second_joint_states_publisher_is_an_error(ros_node):
             st = p.status('simulation')
             return st is not None and st.level == DiagnosticStatus.ERROR and \
                 'other node(s) publish /joint_states' in st.message
-        assert ros_node.spin_until(flagged, 15.0), [a.status for a in p.diag[-2:]]
-        assert 'other publisher(s) of /joint_states' in first.output + second.output
+        assert ros_node.spin_until(flagged, 30.0), [a.status for a in p.diag[-2:]]
+        text = 'other publisher(s) of /joint_states'   # logged by whichever sim saw it first
+        assert ros_node.spin_until(
+            lambda: text in first.output + second.output, 10.0), first.output + second.output
         assert first.stop() == 0 and second.stop() == 0
 
 

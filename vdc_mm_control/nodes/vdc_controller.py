@@ -173,8 +173,6 @@ class VdcControllerNode(Node):
         self.traj_stamp = 0.0
         self.traj_start: Optional[float] = None
         self.traj_pose0: Optional[np.ndarray] = None
-        self.traj_knot_poses: Optional[np.ndarray] = None
-        self.traj_times: Optional[np.ndarray] = None
         self.odom_pose: Optional[np.ndarray] = None
         self.odom_by_stamp: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self.wheels_by_stamp: 'OrderedDict[int, np.ndarray]' = OrderedDict()
@@ -376,12 +374,12 @@ class VdcControllerNode(Node):
         t = self.get_clock().now().nanoseconds * 1e-9
         if not self.states.complete():
             self.output_reason = f'waiting for joint states {self.states.missing()}'
-            self._publish(np.zeros(self.n), t)
+            self._publish(np.zeros(self.n))
             return
         age = t - self.states.oldest_stamp()
         if self.sampler is None:
             self.output_reason = 'no trajectory: zero effort'
-            self._publish(np.zeros(self.n), t)
+            self._publish(np.zeros(self.n))
             return
         self._control(t, age)
 
@@ -418,18 +416,17 @@ class VdcControllerNode(Node):
                 self.output_reason = f'controller fault ({exc}): zero effort'
                 self.get_logger().error(self.output_reason, throttle_duration_sec=1.0)
                 tau = np.zeros(self.n)
-        self._publish(tau, t)
+        self._publish(tau)
         self.timer_stats.add(time.perf_counter() - t0, dt, nominal_dt)
         self.steps += 1
         if self.steps % self.params['monitor_decimation'] == 0:
             self._publish_monitor(t, q, qd, q_d, qd_d, tau)
 
-    def _publish(self, tau: np.ndarray, t: float) -> None:
+    def _publish(self, tau: np.ndarray) -> None:
         nw = self.n_wheels
         if nw:
             self.pub_wheel.publish(make_command(tau[:nw]))
         self.pub_arm.publish(make_command(tau[nw:]))
-        self._last_tau = tau
 
     def _publish_monitor(self, t, q, qd, q_d, qd_d, tau) -> None:
         stamp = sec_to_stamp(t)
@@ -496,7 +493,7 @@ class VdcControllerNode(Node):
     def shutdown_safely(self) -> None:
         """Publish zero efforts once before the node goes away."""
         try:
-            self._publish(np.zeros(self.n), math.nan)
+            self._publish(np.zeros(self.n))
         except Exception:  # noqa: B902 - context may already be gone
             pass
 

@@ -119,11 +119,8 @@ def align(data: RunData, arm_fk, n_wheels: int, window: Optional[float] = None) 
         raise ValueError('no common stamps between the desired end effector, the ground truth '
                          'and the joint states: did the controller run?')
     t0 = stamps[0]
-    if window is not None:
-        t_end = t0 + int(round(window * 1e9))
-        stamps = [s for s in stamps if s <= t_end]
-        data.efforts = {s: v for s, v in data.efforts.items() if t0 <= s <= t_end}
-        data.tracking_error = {s: v for s, v in data.tracking_error.items() if t0 <= s <= t_end}
+    t_end = t0 + int(round(window * 1e9)) if window is not None else max(stamps)
+    stamps = [s for s in stamps if s <= t_end]
     des, act, act_odom = [], [], []
     for s in stamps:
         pos, rot = data.ground_truth[s]
@@ -131,8 +128,8 @@ def align(data: RunData, arm_fk, n_wheels: int, window: Optional[float] = None) 
         act.append(pos + rot @ arm_fk(q[n_wheels:]))
         des.append(data.ee_desired[s])
         act_odom.append(data.ee_actual_odom.get(s, np.full(3, np.nan)))
-    et = sorted(data.efforts)
-    tt = sorted(data.tracking_error)
+    et = sorted(s for s in data.efforts if t0 <= s <= t_end)
+    tt = sorted(s for s in data.tracking_error if t0 <= s <= t_end)
     return Series(
         t=(np.array(stamps) - t0) * 1e-9, ee_desired=np.array(des), ee_actual=np.array(act),
         ee_actual_odom=np.array(act_odom),

@@ -9,7 +9,6 @@ import matplotlib
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402,I100 - after selecting the backend
-import numpy as np  # noqa: E402,I100
 
 from vdc_mm_control.tools.analysis import Series  # noqa: E402
 
@@ -64,8 +63,3 @@ def plot_run(series: Series, out_dir: str, title: str = '') -> List[str]:
     fig.savefig(paths[-1], dpi=110, bbox_inches='tight')
     plt.close(fig)
     return paths
-
-
-def ee_error_norm(series: Series) -> np.ndarray:
-    """Return |actual - desired| of the end effector per sample [m]."""
-    return np.linalg.norm(series.ee_actual - series.ee_desired, axis=1)

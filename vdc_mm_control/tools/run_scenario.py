@@ -26,12 +26,15 @@ from vdc_mm_control.tools.stack import add_stack_arguments, StackProcesses, writ
 from vdc_mm_control.tools.stack_description import load_stack, merged_parameters, NodeEntry
 
 WHEELS = ['wheel_right_joint', 'wheel_left_joint']
-#: Topics whose publishers the recorder must have matched before the run may start.
-GATE_TOPICS = ('/joint_states', '/odom', '/ground_truth/odom', '/clock',
-               '/wheel_base_controller/commands', '/arm_controller/commands',
-               '/vdc_controller/commanded_efforts', '/vdc_controller/tracking_error',
-               '/vdc_controller/end_effector/desired', '/vdc_controller/end_effector/actual',
-               '/vdc_controller/parameter_estimates')
+#: Per node, the topics whose publishers the recorder must have matched before the run starts.
+GATE_TOPICS = {
+    'pybullet_sim': ('/joint_states', '/odom', '/ground_truth/odom', '/clock'),
+    'vdc_controller': ('/wheel_base_controller/commands', '/arm_controller/commands',
+                       '/vdc_controller/commanded_efforts', '/vdc_controller/tracking_error',
+                       '/vdc_controller/end_effector/desired',
+                       '/vdc_controller/end_effector/actual',
+                       '/vdc_controller/parameter_estimates'),
+}
 ARM = ['arm_joint_1', 'arm_joint_2', 'arm_joint_3']
 
 
@@ -99,8 +102,7 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
         planner = stack.names.index('trajectory_node') if 'trajectory_node' in stack.names \
             else len(entries)
         stack.start(planner)
-        gate = [t for t in GATE_TOPICS if t.split('/')[1] != 'vdc_controller'
-                or 'vdc_controller' in stack.names]
+        gate = [t for name in stack.names for t in GATE_TOPICS.get(name, ())]
         deadline = time.monotonic() + 60.0
         # matched (not merely discovered) publishers: a volatile message sent before the
         # match would never reach the bag
