@@ -9,6 +9,9 @@ the world correction and the adaptation switched off one at a time.
 The wheel efforts the controller commanded (``/vdc_controller/commanded_efforts``) over the
 window 19-32 s of simulated time (the platform at full speed): p2p = the peak-to-peak of
 effort - its 1 s moving mean, per wheel (the larger of the two), against the mean of |effort|.
+The ripple is noise-like (a peak-to-peak of about 6 standard deviations over the window), so a
+single run's figure depends on the noise: every case runs with the sensor and world pose noise
+seeds 0 (the main job's) to 3, and the table gives the main job's figure, the mean and the range.
 Run: ``.venv/bin/python benchmarks/bench_wheel_ripple.py``.
 """
 
@@ -28,6 +31,8 @@ import yaml
 
 WINDOW = (19.0, 32.0)       # [s] of simulated time
 MEAN_OVER = 1.0             # [s] moving mean
+#: Sensor and world pose noise seeds of every case (0: the main job's).
+SEEDS = (0, 1, 2, 3)
 #: Marks the rows that run the actuator file with the MCU's plain current reading.
 PLAIN_ADC = 'PLAIN_ADC'
 CASES = {
@@ -87,35 +92,44 @@ def ripple(t: np.ndarray, effort: np.ndarray, period: float):
 
 
 def _one(job):
-    out, index, label, overrides = job
+    out, index, seed, overrides = job
     if PLAIN_ADC in overrides:
         path = plain_adc_file(out)
         overrides = [o for o in overrides if o != PLAIN_ADC] + [
             f'pybullet_sim.actuator_file={path}', f'vdc_controller.actuator_file={path}']
-    run_dir = os.path.join(out, f'case{index}')
+    overrides = overrides + [f'pybullet_sim.noise_seed={seed}',
+                             f'pybullet_sim.localization_seed={seed}']
+    run_dir = os.path.join(out, f'case{index}_seed{seed}')
     m = run_batch(run_dir, overrides, figures=False)
     t, e = wheel_efforts(os.path.join(run_dir, 'bag'))
     t = t - t[0]
-    return label, ripple(t, e, m['control_period_s']), m['ee_rms_error_m']
+    p2p, mean = ripple(t, e, m['control_period_s'])
+    return index, seed, 100.0 * p2p / mean, p2p, mean, m['ee_rms_error_m']
 
 
 def main() -> None:
     """Run the cases and print the table."""
     out = results_dir('wheel_ripple')
+    jobs = [(out, i, seed, v) for i, v in enumerate(CASES.values()) for seed in SEEDS]
     with ProcessPoolExecutor(2) as pool:
-        rows = list(pool.map(_one, [(out, i, k, v) for i, (k, v) in enumerate(CASES.items())]))
+        runs = list(pool.map(_one, jobs))
     print(f'\nWheel torque ripple, seed scenario, faithful plant (actuator models, robot loop '
           'timing, quantised sensors unless a row says otherwise, world pose 30 Hz / 1 mm / '
           '1 mrad / 30 ms), exact model, no payload, 15 ms lockstep, batch runner; window '
           f'{WINDOW[0]:.0f}-{WINDOW[1]:.0f} s after the first step, p2p around the '
-          f'{MEAN_OVER:.0f} s moving mean; {os.cpu_count()} cores, load average '
-          f'{os.getloadavg()[0]:.2f}; run folders under {out}')
-    print('| plant / controller | p2p [N m] | mean wheel torque [N m] | p2p / mean | '
-          'EE RMS [mm] |')
-    print('|---|---|---|---|---|')
-    for label, (p2p, mean), rms in rows:
-        print(f'| {label} | {p2p:.4f} | {mean:.4f} | {100 * p2p / mean:.1f} % | '
-              f'{rms * 1e3:.2f} |')
+          f'{MEAN_OVER:.0f} s moving mean; noise seeds {SEEDS[0]}-{SEEDS[-1]}; '
+          f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; run folders under '
+          f'{out}')
+    print('| plant / controller | main job: p2p [N m] | mean wheel torque [N m] | p2p / mean | '
+          f'p2p / mean over {len(SEEDS)} seeds: mean (min-max) | EE RMS [mm], mean |')
+    print('|---|---|---|---|---|---|')
+    for i, label in enumerate(CASES):
+        rows = sorted((r for r in runs if r[0] == i), key=lambda r: r[1])
+        main_job = rows[0]
+        pct = [r[2] for r in rows]
+        rms = np.mean([r[5] for r in rows]) * 1e3
+        print(f'| {label} | {main_job[3]:.4f} | {main_job[4]:.4f} | {main_job[2]:.1f} % | '
+              f'{np.mean(pct):.1f} % ({min(pct):.1f}-{max(pct):.1f}) | {rms:.2f} |')
 
 
 if __name__ == '__main__':

@@ -312,6 +312,28 @@ def test_factory_judges_by_wall_clock_only_in_timer_mode():
     assert not loop_settings(dict(values, control_mode='on_state')).wall_clock_staleness
 
 
+def test_live_settings_reach_the_world_correction_and_the_wheel_observer():
+    """What the node does on a live parameter change: loop.settings = loop_settings(values)."""
+    from vdc_mm_control.control.factory import build_loop, loop_settings
+    from vdc_mm_control.params.resolver import resolve
+    values = resolve('vdc_controller')
+    loop = build_loop(values).loop
+    assert loop.world.settings.enabled and loop.wheel_observer.max_gap == values['input_timeout']
+    names = loop.names
+    feed(loop, 1.0, names=names)
+    feed(loop, 1.04, q=Q0 + 0.001, qd=np.full(5, 0.3), names=names)
+    assert loop.states.velocity[0] != 0.3                 # 40 ms apart: the observer's estimate
+    live = dict(values, input_timeout=0.03, world_correction=False, world_gains=[1.0, 5.0, 2.0],
+                world_filter_time=0.5)
+    loop.settings = loop_settings(live)
+    world = loop.world.settings
+    assert (world.enabled, world.k_x, world.k_y, world.k_theta, world.filter_time) == (
+        False, 1.0, 5.0, 2.0, 0.5)
+    assert loop.wheel_observer.max_gap == 0.03
+    feed(loop, 1.08, q=Q0 + 0.002, qd=np.full(5, 0.7), names=names)
+    assert loop.states.velocity[0] == 0.7                 # 40 ms > the new gap: started over
+
+
 def test_a_trajectory_planned_from_an_old_state_starts_from_its_first_point(model):
     """Planned at t = 0.5 s, runnable only at 3 s (no states before): not 2.5 s into it."""
     rate = np.array([0.0, 0.0, 0.0, 0.1, 0.0])

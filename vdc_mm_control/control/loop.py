@@ -146,7 +146,7 @@ class ControlLoop:
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         self.velocity_limits = np.asarray(velocity_limits, dtype=float)
-        self.settings = settings
+        self._settings = settings
         self._log = log or (lambda level, msg: None)
         self.states = JointStateBuffer(self.names)
         self.kin = kin
@@ -169,6 +169,20 @@ class ControlLoop:
         self.fault: Optional[str] = None
         self.last_frozen = ''          # why adaptation was frozen in the last step ('' = not)
         self._must_hold = False        # a stop happened: the next controlled step holds
+
+    @property
+    def settings(self) -> LoopSettings:
+        """Return the loop's settings; setting them (live parameters) reaches every part."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings: LoopSettings) -> None:
+        """Apply new settings: the world correction's and the wheel observer's gap too."""
+        self._settings = settings
+        if self.world is not None:
+            self.world.settings = settings.world
+        if self.wheel_observer is not None:
+            self.wheel_observer.max_gap = settings.input_timeout
 
     # ------------------------------------------------------------------ inputs
     def set_joint_state(self, names: Sequence[str], position: Sequence[float],
