@@ -17,7 +17,7 @@ import os
 import pstats
 import time
 
-from scenario_runs import results_dir, run
+from scenario_runs import machine, results_dir, run
 
 from vdc_mm_control.tools.batch import run_batch
 
@@ -48,9 +48,8 @@ def main() -> None:
     prof.enable()
     run_batch(os.path.join(out, 'profiled'), figures=False)
     prof.disable()
-    load = os.getloadavg()
     print(f'\nSeed scenario (42 s simulated, 15 ms lockstep), faithful plant; this machine: '
-          f'{os.cpu_count()} cores, load average {load[0]:.1f} at the end')
+          f'{machine()} at the end')
     print('| how | whole job [s] | run [s] | control steps / s | real-time factor | EE RMS [mm] |')
     print('|---|---|---|---|---|---|')
     for label, wall, run_wall, sps, rtf, rms in rows:

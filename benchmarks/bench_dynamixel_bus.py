@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 
+from scenario_runs import machine
 from vdc_mm_control.dynamixel import control_table as ct
 from vdc_mm_control.dynamixel.bus import BusConfig, DynamixelBus
 
@@ -140,7 +141,8 @@ def main() -> None:
              ('P1 BULK READ', 1.0, False)]
     head = ('| read | emulator | bytes/cycle | median [ms] | p99 [ms] | wire bound [ms] | '
             'ratio (median/bound) | U2D2 @1 ms bound [ms] | rate at median [Hz] | failed |')
-    print(f'3 servos, {BAUD} bps, RDT 0, {args.cycles} cycles each, cycle = read + SYNC WRITE')
+    print(f'3 servos, {BAUD} bps, RDT 0, {args.cycles} cycles each, cycle = read + SYNC WRITE; '
+          f'{machine()}')
     print(head)
     print('|' + '---|' * 10)
     for label, proto, fast in cases:

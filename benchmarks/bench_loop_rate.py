@@ -16,7 +16,7 @@ import os
 import sys
 import time
 
-from scenario_runs import REPO, results_dir, run
+from scenario_runs import machine, REPO, results_dir, run
 
 sys.path.insert(0, REPO)
 
@@ -107,7 +107,7 @@ def main() -> None:
     for label, bare, m in rows:
         print(f'| {label} | {bare:.0f} | {m["timing"]["control_steps_per_second"]:.0f} | '
               f'{m["timing"]["real_time_factor"]:.2f} | {m["ee_final_error_m"] * 1e3:.2f} |')
-    print(f'\nrun folders: {out}')
+    print(f'\nrun folders: {out}; {machine()} at the end')
 
 
 if __name__ == '__main__':

@@ -20,6 +20,7 @@ import statistics
 import time
 
 import numpy as np
+from scenario_runs import machine
 
 from vdc_mm_control.errors import PlanningError
 from vdc_mm_control.planning import (JointTrajectorySampler, MobileManipulatorKinematics,
@@ -71,6 +72,7 @@ def main() -> None:
     kin = MobileManipulatorKinematics(default_urdf(), ['wheel_right_joint', 'wheel_left_joint'],
                                       ['arm_joint_1', 'arm_joint_2', 'arm_joint_3'], 'ee_link')
     measured = RobotState(np.zeros(3), np.array([0.0, 0.0, -0.2450, 0.4074, 1.7356]))
+    print(f'this machine: {machine()}')
     print(f'| path | duration [s] | sample period [s] | points | approach [s] | planning time '
           f'[s] (median of {args.repeat}) | max error at knots [m] | max error interpolated '
           f'[m] |')

@@ -32,6 +32,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if REPO not in sys.path:
     sys.path.insert(0, REPO)
 
+from scenario_runs import machine  # noqa: E402
+
 
 def _load(state, k: int):
     """Return the benchmark's efforts: wheels 0.1 N m, arm PD to a slowly moving posture."""
@@ -223,6 +225,7 @@ def main() -> None:
     if args.echo:
         echo_main(args.seconds, args.warmup, args.echo_events, args.sim_pid)
         return
+    print(f'this machine: {machine()}')
     if not args.no_physics:
         print('\n| what | control period [s] | us per control step | control steps/s |')
         print('|---|---|---|---|')

@@ -18,7 +18,7 @@ import statistics
 import sys
 import time
 
-from scenario_runs import REPO, results_dir
+from scenario_runs import machine, REPO, results_dir
 
 sys.path.insert(0, REPO)
 
@@ -51,7 +51,7 @@ def main() -> None:
                  'vdc_controller.model_error_seed': i + 1}, i) for i in range(args.runs)]
     plant = engines.plant_description(args.engine, runs[0].strings())
     out = results_dir('sweep')
-    load = os.getloadavg()[0]
+    start = machine()
     table = []
     from distributed import LocalCluster
     for kind in ('local', 'dask'):
@@ -76,8 +76,8 @@ def main() -> None:
                           os.getloadavg()[0]))
             print(f'{label}: {wall:.1f} s', flush=True)
     print(f'\nSweep throughput, engine {args.engine}, {args.runs} runs per case; plant: {plant}; '
-          f'base: {" ".join(SHORT)}, model_error_scale 0.3; {os.cpu_count()} cores, load '
-          f'average at the start {load:.2f}; folders under {out}\n')
+          f'base: {" ".join(SHORT)}, model_error_scale 0.3; {start} at the start; folders '
+          f'under {out}\n')
     print('| executor | workers | runs | ok | sweep wall [s] | runs/min | runs/min per worker '
           '| mean run wall [s] | mean run CPU [s] | load average after |')
     print('|---|---|---|---|---|---|---|---|---|---|')

@@ -16,9 +16,8 @@ Run: ``.venv/bin/python benchmarks/bench_tracking.py [--quick] [--timings ideal 
 """
 
 import argparse
-import os
 
-from scenario_runs import results_dir, run
+from scenario_runs import machine, results_dir, run
 
 CASES = (
     ('vdc, adaptation on', ['vdc_controller.controller_type=vdc']),
@@ -85,8 +84,8 @@ def main() -> None:
             print(f'| {label} | {m["ee_rms_error_m"] * 1e3:.2f} | '
                   f'{m["ee_max_error_m"] * 1e3:.2f} | {m["ee_final_error_m"] * 1e3:.2f} | {xyz} '
                   f'| {arm:.2f} | {m["timing"]["control_steps_per_second"]:.0f} |')
-    print(f'\nrun folders: {out}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} '
-          'at the end (the lockstep figures do not depend on it; the rates do)')
+    print(f'\nrun folders: {out}; {machine()} at the end'
+          ' (the lockstep figures do not depend on it; the rates do)')
 
 
 if __name__ == '__main__':

@@ -23,6 +23,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..'))
 sys.path.insert(0, os.path.join(HERE, '..', 'test'))
 
+from scenario_runs import machine  # noqa: E402
 from urdf_factory import serial_arm_urdf, write_urdf  # noqa: E402
 from vdc_mm_control.core.baselines import ComputedTorqueController  # noqa: E402
 from vdc_mm_control.core.model import RobotModel  # noqa: E402
@@ -101,6 +102,7 @@ def main() -> None:
                     help='best-of-batches CPU time per call instead of the wall-clock table')
     ap.add_argument('--repeats', type=int, default=5)
     args = ap.parse_args()
+    print(f'this machine: {machine()}')
     if args.cpu:
         cpu_table(args.calls, args.repeats)
         return

@@ -36,6 +36,7 @@ import timeit
 
 import cobs.cobs
 from cobs.cobs import _cobs_py
+from scenario_runs import machine
 from vdc_mm_control.wheel_base import protocol as p
 from vdc_mm_control.wheel_base.link import SerialLink
 from vdc_mm_control.wheel_base.session import SessionSettings, WheelBaseSession
@@ -333,6 +334,7 @@ def main() -> None:
     rows = [run_case(b) for b in (57600, 115200)]
     session_rows = [run_session_case(b) for b in (57600, 115200)]
     ros_rows = [run_ros_case(b) for b in (57600, 115200)]
+    print(f'\nthis machine: {machine()}')
     print('\nFraming cost per TELEMETRY frame (37 bytes on the wire) [us], this host')
     print('| COBS encode (C) | COBS decode (C) | COBS encode (pure Python) | '
           'COBS decode (pure Python) | frame encode (CRC + COBS) | frame parse (FrameParser) |')

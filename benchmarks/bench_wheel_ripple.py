@@ -22,7 +22,7 @@ import pathlib
 import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
-from scenario_runs import results_dir
+from scenario_runs import machine, results_dir
 
 from vdc_mm_control.core.actuators import default_actuator_file
 from vdc_mm_control.resources import default_urdf
@@ -118,8 +118,7 @@ def main() -> None:
           '1 mrad / 30 ms), exact model, no payload, 15 ms lockstep, batch runner; window '
           f'{WINDOW[0]:.0f}-{WINDOW[1]:.0f} s after the first step, p2p around the '
           f'{MEAN_OVER:.0f} s moving mean; noise seeds {SEEDS[0]}-{SEEDS[-1]}; '
-          f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; run folders under '
-          f'{out}')
+          f'{machine()}; run folders under {out}')
     print('| plant / controller | main job: p2p [N m] | mean wheel torque [N m] | p2p / mean | '
           f'p2p / mean over {len(SEEDS)} seeds: mean (min-max) | EE RMS [mm], mean |')
     print('|---|---|---|---|---|---|')

@@ -18,7 +18,7 @@ import argparse
 from concurrent.futures import ProcessPoolExecutor
 import os
 
-from scenario_runs import results_dir
+from scenario_runs import machine, results_dir
 
 from vdc_mm_control.tools.batch import run_batch
 
@@ -81,8 +81,8 @@ def main() -> None:
         drift = m.get('odom_final_drift_m') if m else None
         cells.append(f'{drift * 1e3:.1f}' if drift is not None else '-')
         print(f'| {label} | ' + ' | '.join(cells) + ' |')
-    print(f'\nrun folders: {out}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} '
-          'at the end (the lockstep figures do not depend on it; the rates do)')
+    print(f'\nrun folders: {out}; {machine()} at the end'
+          ' (the lockstep figures do not depend on it; the rates do)')
 
 
 if __name__ == '__main__':

@@ -1,4 +1,4 @@
-"""Run the main job (vdc_run_scenario) as a subprocess and return its metrics (for benchmarks)."""
+"""The benchmarks' shared helpers: the main job as a subprocess, results folders, the machine."""
 
 import json
 import os
@@ -27,6 +27,11 @@ def run(results: str, name: str, overrides: Sequence[str] = (), extra: Sequence[
         metrics = json.load(f)
     metrics['benchmark_wall_s'] = time.monotonic() - t0
     return metrics
+
+
+def machine() -> str:
+    """Return ``'N cores, load average L'`` of this machine now (printed with every timing)."""
+    return f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}'
 
 
 def results_dir(label: str) -> str:

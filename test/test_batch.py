@@ -116,9 +116,12 @@ def test_batch_run_folder_is_the_main_jobs(both):
     run = results / 'batch'
     for fig in ('fig4_path_3d.png', 'fig5_tracking_xyz.png', 'fig6_efforts.png'):
         assert (run / fig).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', fig
+    counts = {}
     with AnyReader([run / 'bag'], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         for conn, _, raw in reader.messages():       # standard CDR, every topic
             reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    assert set(counts) >= set(COMPARED), set(COMPARED) - set(counts)
 
 
 def test_single_process_stack_is_the_same_run(both, tmp_path):
@@ -131,8 +134,12 @@ def test_single_process_stack_is_the_same_run(both, tmp_path):
     assert a == b
     ref = _messages(results / 'dds' / 'bag')
     got = _messages(tmp_path / 'one' / 'bag')
+    assert set(got) == set(ref), set(ref) ^ set(got)
     for topic in COMPARED:
         n = min(len(ref[topic]), len(got[topic])) - (1 if topic.endswith('/commands') else 0)
+        assert n > 2000 or topic in ('/vdc_controller/joint_trajectory',
+                                     '/trajectory_node/desired_path',
+                                     '/localization/odom'), (topic, n)
         assert ref[topic][:n] == got[topic][:n], topic
 
 

@@ -102,7 +102,9 @@ def test_a_first_waypoint_behind_the_robot_is_reached_by_a_timed_turn(kin, oracl
     k_a, _ = path_knots(result)
     wheels = traj.positions[:k_a + 1, :2] - meas.joints[:2]
     steps = np.diff(wheels, axis=0)
-    assert np.all(steps[:, 0] * np.sign(steps[-1, 0]) >= 0.0)
+    direction = np.sign(wheels[-1, 0])
+    assert direction != 0.0
+    assert np.all(steps[:, 0] * direction >= 0.0)
     np.testing.assert_allclose(wheels[:, 0], -wheels[:, 1], atol=1e-12)
     times, q, qd = sampled(traj, 0.0, result.path_start)
     yaw_rate = oracle.r / oracle.track * (qd[:, 0] - oracle.left_sign * qd[:, 1])

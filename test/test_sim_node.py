@@ -351,6 +351,19 @@ def test_state_messages_are_the_same_serialised_or_not():
                     assert a == b
 
 
+def test_built_joint_states_keep_their_own_stamps():
+    """A message kept after the next build (a queue, a recorder) still has its own stamp."""
+    from vdc_mm_control.ros_common.sim_messages import StateMessages
+    from vdc_mm_control.sim.pybullet_robot import PybulletRobot, SimConfig
+    plain = StateMessages(NAMES, 2, ('odom', 'world', 'base_link'), serialized=False)
+    with PybulletRobot(SimConfig(default_urdf())) as r:
+        kept = [[m for m in plain.build(r.step([0.0] * 5)) if isinstance(m, JointState)]
+                for _ in range(3)]
+    stamps = [[m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs]
+              for msgs in kept]
+    assert stamps[0][0] < stamps[1][0] < stamps[2][0], stamps
+
+
 def test_serialized_templates_round_trip_any_values():
     from rclpy.serialization import deserialize_message
 

@@ -77,7 +77,7 @@ def run_loop(kin, drift_fn, duration=8.0, dt=0.015, localization=True, noise=1e-
                 pending.append((ts + latency, ts, true + rng.normal(0, noise, 3)))
             next_sample += 1.0 / rate
         for item in [p for p in pending if p[0] <= t]:
-            wc.add_world_pose(item[1], item[2], t)
+            wc.add_world_pose(item[1], item[2])
             pending.remove(item)
         qc, _, _ = wc.correct(t, reference, q_d, qd_d, np.zeros(5), wc.odometry_at(t))
         # the joints follow the corrected references exactly (perfect tracking): the wheels
@@ -119,7 +119,7 @@ def test_a_dropout_falls_back_to_odometry_and_recovers(kin):
     assert np.max(errors[k7:]) < 3e-3
     wc2 = WorldCorrection(kin, WorldCorrectionSettings(timeout=0.5))
     wc2.add_odometry(0.0, (0.0, 0.0, 0.0))
-    assert wc2.add_world_pose(0.0, (0.01, 0.0, 0.0), 0.0) == ''
+    assert wc2.add_world_pose(0.0, (0.01, 0.0, 0.0)) == ''
     assert wc2.source_state(0.4) == 'ok' and wc2.source_state(0.6) == 'lost'
 
 
@@ -127,8 +127,8 @@ def test_bad_world_poses_are_refused_naming_why(kin):
     wc = WorldCorrection(kin)
     wc.add_odometry(1.0, (0.0, 0.0, 0.0))
     wc.add_odometry(1.1, (0.1, 0.0, 0.0))
-    assert 'non-finite' in wc.add_world_pose(1.05, (math.nan, 0, 0), 0.0)
-    assert 'outside the odometry history' in wc.add_world_pose(0.5, (0, 0, 0), 0.0)
-    assert wc.add_world_pose(1.05, (0.05, 0.01, 0.0), 0.0) == ''
-    assert 'not after' in wc.add_world_pose(1.05, (0.05, 0.01, 0.0), 0.0)
+    assert 'non-finite' in wc.add_world_pose(1.05, (math.nan, 0, 0))
+    assert 'outside the odometry history' in wc.add_world_pose(0.5, (0, 0, 0))
+    assert wc.add_world_pose(1.05, (0.05, 0.01, 0.0)) == ''
+    assert 'not after' in wc.add_world_pose(1.05, (0.05, 0.01, 0.0))
     assert np.allclose(wc.transform, [0.0, 0.01, 0.0]) and wc.rejected == 3

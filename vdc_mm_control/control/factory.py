@@ -43,7 +43,6 @@ class ControllerSetup:
     nominal: RobotModel
     kin: MobileManipulatorKinematics
     loop: ControlLoop
-    source: str
 
 
 def check_gain_lengths(values: dict, n: int) -> Optional[Tuple[str, str]]:
@@ -184,4 +183,4 @@ def build_loop(values: dict, log: Optional[LogFn] = None) -> ControllerSetup:
                        effort_limits(values, model), model.position_lower,
                        model.position_upper, model.velocity_limits, loop_settings(values),
                        log=log, kin=kin, wheel_observer=wheel_observer(values, nominal))
-    return ControllerSetup(model, nominal, kin, loop, source)
+    return ControllerSetup(model, nominal, kin, loop)

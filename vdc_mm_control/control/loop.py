@@ -53,7 +53,7 @@ from vdc_mm_control.control.wheel_velocity import WheelVelocityObserver
 from vdc_mm_control.control.world_correction import (compose, WorldCorrection,
                                                      WorldCorrectionSettings)
 from vdc_mm_control.errors import MessageError
-from vdc_mm_control.logs import LogFn
+from vdc_mm_control.logs import LogFn, no_log
 
 
 class Mode(str, enum.Enum):
@@ -147,7 +147,7 @@ class ControlLoop:
         self.upper = np.asarray(upper, dtype=float)
         self.velocity_limits = np.asarray(velocity_limits, dtype=float)
         self._settings = settings
-        self._log = log or (lambda level, msg: None)
+        self._log = log or no_log
         self.states = JointStateBuffer(self.names)
         self.kin = kin
         self.world = (WorldCorrection(kin, settings.world)
@@ -323,7 +323,7 @@ class ControlLoop:
         if wheels_stale and not isinstance(self.reference, HoldReference):
             self._log('warn', f'wheel states {wheels_stale}: zero wheel effort, holding the arm'
                       + ('; the trajectory is dropped' if self.reference is not None else ''))
-            self.reference = HoldReference(q, self.n_wheels, t)
+            self.reference = HoldReference(q, self.n_wheels)
         if not wheels_stale:
             self._select_reference(t, q, qd)
         if self.reference is None:
@@ -434,7 +434,7 @@ class ControlLoop:
         """Start a pending trajectory (blended in), or hold, as the situation requires."""
         if self._must_hold and self.pending is None:
             if not isinstance(self.reference, HoldReference):
-                self.reference = HoldReference(q, self.n_wheels, t)
+                self.reference = HoldReference(q, self.n_wheels)
                 self._log('info', f'holding the arm at {np.round(q[self.n_wheels:], 4).tolist()}')
             self._must_hold = False
             return
@@ -462,5 +462,5 @@ class ControlLoop:
                       f'{self.reference.duration:.2f} s (largest arm offset {offset:.3g})')
             return
         if self.reference is None and self.settings.hold_before_trajectory:
-            self.reference = HoldReference(q, self.n_wheels, t)
+            self.reference = HoldReference(q, self.n_wheels)
             self._log('info', 'no trajectory yet: holding the arm where it is')

@@ -76,11 +76,10 @@ class BlendSettings:
 class HoldReference:
     """Hold the arm at ``q_hold`` (captured when the hold began); wheels follow the measurement."""
 
-    def __init__(self, q_hold: np.ndarray, n_wheels: int, since: float) -> None:
-        """Hold the arm part of ``q_hold`` from time ``since`` [s]."""
+    def __init__(self, q_hold: np.ndarray, n_wheels: int) -> None:
+        """Hold the arm part of ``q_hold``."""
         self.q_hold = np.array(q_hold, dtype=float)
         self.n_wheels = n_wheels
-        self.since = float(since)
 
     def sample(self, t: float, q_measured: np.ndarray) -> Sample:
         """Return (q_d, qd_d, qdd_d): the held arm pose, the measured wheel angles, rest."""

@@ -111,7 +111,6 @@ class WorldCorrection:
         self._estimate = np.zeros(3)        # T filtered at the measurements
         self.has_estimate = False
         self.last_pose_time: Optional[float] = None   # stamp of the last accepted world pose
-        self.last_pose_wall: Optional[float] = None
         self.poses = 0
         self.rejected = 0
         self.last_rejection = ''
@@ -127,7 +126,6 @@ class WorldCorrection:
         self._estimate = np.zeros(3)
         self.has_estimate = False
         self.last_pose_time = None
-        self.last_pose_wall = None
         self._anchor = None
         self._reset_state()
 
@@ -177,12 +175,7 @@ class WorldCorrection:
         return np.array([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]),
                          _wrap(a[2] + f * _wrap(b[2] - a[2]))])
 
-    @property
-    def latest_odometry(self) -> Optional[Pose]:
-        """Return the newest odometry pose (None: none yet)."""
-        return self._odom[-1].copy() if self._odom else None
-
-    def add_world_pose(self, stamp: float, pose, wall: float) -> str:
+    def add_world_pose(self, stamp: float, pose) -> str:
         """Fuse a world pose of ``stamp`` [s]; return '' or why it was not used."""
         pose = np.asarray(pose, dtype=float)
         why = ''
@@ -210,7 +203,6 @@ class WorldCorrection:
             self._estimate = _blend(self._estimate, measured, alpha)
         self.has_estimate = True
         self.last_pose_time = float(stamp)
-        self.last_pose_wall = float(wall)
         self.poses += 1
         newest = self._odom_t[-1] if self._odom_t else stamp
         self.latency = newest - stamp
@@ -257,7 +249,7 @@ class WorldCorrection:
             return self._apply(q_d, qd_d, qdd_d)
         drift = compose(inverse(self.transform), self._anchor_transform)
         target = compose(drift, self._plan_pose)
-        v_d, w_d = base.B @ np.asarray(qd_d[:nw], dtype=float)
+        v_d = float(base.B[0] @ np.asarray(qd_d[:nw], dtype=float))
         e = relative(target, self._ref_pose)
         v = v_d * (math.cos(e[2]) - 1.0) + st.k_x * e[0]
         w = v_d * st.k_y * e[1] + st.k_theta * math.sin(e[2])
@@ -270,19 +262,19 @@ class WorldCorrection:
         self._phi_ref = phi_ref
         # the arm: reach the plan's world tool point from the reference platform pose
         q_arm = np.asarray(q_d[nw:], dtype=float)
-        p_goal = self.kin.ee_position(compose(self._anchor_transform, self._plan_pose), q_arm)
+        p_plan = self.kin.arm_fk(q_arm)
+        p_goal = self.kin.to_world(compose(self._anchor_transform, self._plan_pose), p_plan)
         pose_w = compose(self.transform, self._ref_pose)
         dq = self.dq.copy()
         c, s = math.cos(pose_w[2]), math.sin(pose_w[2])
         lam2 = st.arm_damping ** 2
         for _ in range(2):
             p, jac = self.kin.arm_fk_jacobian(q_arm + dq)
-            world = self.kin._to_world(pose_w, p)
+            world = self.kin.to_world(pose_w, p)
             r = p_goal - world
             r_base = np.array([c * r[0] + s * r[1], -s * r[0] + c * r[1], r[2]])
             dq = dq + jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(3), r_base)
-        p_corr, _ = self.kin.arm_fk_jacobian(q_arm + dq)
-        p_plan, _ = self.kin.arm_fk_jacobian(q_arm)
+        p_corr = self.kin.arm_fk(q_arm + dq)
         shift = float(np.linalg.norm(p_corr - p_plan))
         if shift > st.max_arm_correction:
             dq = dq * (st.max_arm_correction / shift)
@@ -302,10 +294,6 @@ class WorldCorrection:
         qd[nw:] += self.dq_rate
         return q, qd, np.array(qdd_d, dtype=float)
 
-    def reference_platform_pose(self) -> Optional[Pose]:
-        """Return the platform pose R(t) the corrected references lead to (odometry frame)."""
-        return None if self._ref_pose is None else self._ref_pose.copy()
-
     def planned_tool_point(self, q_arm_planned: np.ndarray) -> Optional[np.ndarray]:
         """Return the plan's tool point in the world frame (None before a trajectory)."""
         if self._plan_pose is None:
@@ -313,7 +301,7 @@ class WorldCorrection:
         return self.kin.ee_position(compose(self._anchor_transform, self._plan_pose),
                                     q_arm_planned)
 
-    def status(self, t: float, wall: float) -> Dict[str, object]:
+    def status(self, t: float) -> Dict[str, object]:
         """Key-values for the diagnostics."""
         state = self.source_state(t)
         age = (t - self.last_pose_time) if self.last_pose_time is not None else math.inf

@@ -298,7 +298,8 @@ def resolve_actuators(urdf_path: str, spec: ActuatorSpec = 'auto') -> Optional[A
     """
     Return the actuator set a URDF runs with.
 
-    spec: 'auto' (or '') loads ``<urdf stem>.actuators.yaml`` if it exists (else None); a path
+    spec: 'auto' (or '') loads ``<urdf stem>.actuators.yaml`` if it exists (else None; always
+    None for a URDF given as text, ``urdf_path`` ''); a path
     loads that file (it must exist); an :class:`ActuatorSet` is used as is; None gives None.
     """
     if spec is None or isinstance(spec, ActuatorSet):
@@ -307,6 +308,8 @@ def resolve_actuators(urdf_path: str, spec: ActuatorSpec = 'auto') -> Optional[A
         raise ModelError(f"actuators must be 'auto', a path, an ActuatorSet or None, got "
                          f'{spec!r}', param=PARAM)
     if spec in ('auto', ''):
+        if not urdf_path:
+            return None                 # URDF text: no file next to it
         candidate = default_actuator_file(urdf_path)
         return load_actuator_file(candidate) if os.path.isfile(candidate) else None
     return load_actuator_file(spec)

@@ -26,10 +26,10 @@ class ControllerConfig:
 
     Empty sequences mean "take the value from ``gain_set``" (VDC) or the baseline's own default
     (PD: Kp = w^2 M_ii, Kd = 2 w M_ii with w = 20 rad/s; computed torque: Kp = w^2, Kd = 2 w with
-    w = 10 rad/s; see :mod:`vdc_mm_control.baselines`). ``parameter_bounds`` is the relative
+    w = 10 rad/s; see :mod:`vdc_mm_control.core.baselines`). ``parameter_bounds`` is the relative
     half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]);
     ``max_payload`` [kg] widens the bounds of the tool body for an unknown payload up to that
-    mass at the tool frame (see :func:`vdc_mm_control.adaptation.payload_bounds`).
+    mass at the tool frame (see :func:`vdc_mm_control.core.adaptation.payload_bounds`).
     ``bandwidth`` (None: the gain set's) is beta of the model-scaled VDC gains.
     """
 

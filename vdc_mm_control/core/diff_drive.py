@@ -38,8 +38,6 @@ from vdc_mm_control.errors import ModelError
 #: Wheel axes must be this parallel to the axle (rad) once the URDF loader has squared them up.
 AXIS_EXACT = 1e-9
 
-Pose = np.ndarray
-
 
 def _sinc_half(half: float) -> float:
     """Return sin(half) / half (its series near 0)."""
@@ -145,13 +143,6 @@ class DiffDrive:
                    heading=float(math.atan2(xa[1], xa[0])), base_height=height,
                    joints=(str(joints[0]), str(joints[1])))
 
-    def with_radius(self, radius: float) -> 'DiffDrive':
-        """Return this drive with both wheel radii ``radius`` [m] (base height kept level)."""
-        r0 = self.radii
-        dz = float(radius) - 0.5 * (r0[0] + r0[1])
-        return DiffDrive((float(radius), float(radius)), self.signs, self.track, self.axle,
-                         self.heading, self.base_height + dz, self.joints)
-
     # ------------------------------------------------------------------ rates
     @property
     def wheel_radius(self) -> float:
@@ -201,15 +192,10 @@ class DiffDrive:
         velocity of the root origin of a rigid body whose point A moves at v x_a while it turns
         at omega (vdc_math.md section 3.2). Constant in the root frame.
         """
-        ax, ay = self.axle
         b = self.B
-        c, s = math.cos(self.heading), math.sin(self.heading)
         jw = np.zeros((6, 2))
         for i in range(2):
-            v, w = b[0, i], b[1, i]
-            jw[0, i] = v * c + w * ay
-            jw[1, i] = v * s - w * ax
-            jw[5, i] = w
+            jw[0, i], jw[1, i], jw[5, i] = self.root_velocity(b[0, i], b[1, i])
         return jw
 
     # ------------------------------------------------------------------ poses

@@ -36,7 +36,8 @@ class VdcGains:
         bandwidth * diag(m, m, m, I_O) of the platform.
     actuator_gain: k_a per joint (scalar or per joint) [N m s/rad]; None = bandwidth * M_red,jj
         at q = 0 (nominal reduced inertia incl. armature).
-    adaptation_rate: rho of the 13 inertial parameters (scalar or 13), all bodies.
+    adaptation_rate: rho of the 13 inertial parameters (scalar or 13), every body but the
+        wheels (not adapted, see VdcController).
     actuator_adaptation_rate: rho of [J_m, f_v, f_c, f_0] (scalar or 4), all actuators.
     friction_eps: smoothing of sgn(x) = tanh(x / eps) in the Coulomb column [rad/s]. Near a
         standstill of the required rate x = qd_r its slope f_c / eps acts through

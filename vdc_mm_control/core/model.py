@@ -131,8 +131,6 @@ class RobotModel:
         self.wheel_radius: Optional[float] = d.wheel_radius if d else None
         self.wheel_radii: Optional[tuple] = d.radii if d else None
         self.track: Optional[float] = d.track if d else None
-        self.axle_center: Optional[np.ndarray] = (np.array([d.axle[0], d.axle[1], 0.0])
-                                                  if d else None)
         self.jw = d.wheel_jacobian() if d else None
         self.selection = self._selection_matrix()
         self.ee_frame_id = None
@@ -211,8 +209,6 @@ class RobotModel:
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f'Pinocchio cannot parse {desc.source!r}: {exc}',
                              'robot_description_file') from exc
-        if not desc.path and actuators in ('auto', ''):
-            actuators = None            # URDF text: no file next to it
         act_set = resolve_actuators(desc.path, actuators)
         act: Dict[str, ActuatorParams] = {}
         if act_set is not None:

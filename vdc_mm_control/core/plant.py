@@ -68,7 +68,7 @@ class ReducedPlant:
         self._data = self._pm.createData()
         self._s = model_true.selection
         act = np.array([model_true.actuator_theta(k) for k in range(n)])
-        self._jm, self._fv, self._fc, self._f0 = act.T
+        _, self._fv, self._fc, self._f0 = act.T      # J_m: in crba's armature
         self.drives = None
         if model_true.actuators and not ideal_actuators:
             self.drives = make_drives([model_true.actuators[j] for j in model_true.joint_names])

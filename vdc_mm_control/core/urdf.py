@@ -47,6 +47,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from vdc_mm_control.core.diff_drive import DiffDrive
+from vdc_mm_control.core.spatial import axis_angle
 from vdc_mm_control.errors import ModelError
 
 LOG = logging.getLogger(__name__)
@@ -82,13 +83,6 @@ def matrix_rpy(rot: np.ndarray) -> Tuple[float, float, float]:
         return (math.atan2(rot[2, 1], rot[2, 2]), math.asin(sp), math.atan2(rot[1, 0], rot[0, 0]))
     pitch = math.copysign(0.5 * math.pi, sp)     # gimbal lock: put the whole turn in roll
     return (math.atan2(math.copysign(1.0, sp) * rot[0, 1], rot[1, 1]), pitch, 0.0)
-
-
-def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Return the rotation by ``angle`` [rad] about the unit vector ``axis`` (Rodrigues)."""
-    k = np.asarray(axis, dtype=float)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx @ kx
 
 
 def _vec(text: Optional[str], default: Sequence[float]) -> np.ndarray:

@@ -270,6 +270,13 @@ HOLD_KP = 20.0     # [A/rad]
 HOLD_KD = 0.5      # [A s/rad]
 
 
+def hold_current(goal: float, q: float, qd: float, bound: float, kp: float = HOLD_KP,
+                 kd: float = HOLD_KD) -> float:
+    """Return the hold loop's current I = clamp(kp (goal - q) - kd qd, +-bound) [A]."""
+    amps = kp * (goal - q) - kd * qd
+    return max(-bound, min(bound, amps))
+
+
 @dataclass(frozen=True)
 class ServoModel:
     """

@@ -321,8 +321,7 @@ class Servo:
         if held is not None:
             goal, bound = held
             m = self.motor
-            amps = m.hold_kp * (goal - self.theta) - m.hold_kd * self.omega
-            return max(-bound, min(bound, amps))
+            return ct.hold_current(goal, self.theta, self.omega, bound, m.hold_kp, m.hold_kd)
         if self.p2:
             if (self.get_item('torque_enable') != 1
                     or self.get_item('operating_mode') != ct.P2_OPERATING_MODE_CURRENT
@@ -379,8 +378,7 @@ class Servo:
             kp, kd = m.hold_kp, m.hold_kd
             while self.t < until:
                 dt = min(step, until - self.t)
-                amps = kp * (goal - self.theta) - kd * self.omega
-                self.amps = max(-bound, min(bound, amps))
+                self.amps = ct.hold_current(goal, self.theta, self.omega, bound, kp, kd)
                 self._step(dt, tau, kt_b * self.amps + load_b)
                 self.t += dt
         self.t = until

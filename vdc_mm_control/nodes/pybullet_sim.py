@@ -1,9 +1,11 @@
 """
 The ``pybullet_sim`` node: the simulated robot, with the topics of both hardware drivers.
 
-Publishes, per state (one stamp, the simulated time t): ``/clock``, ``/odom`` (wheel-encoder
-odometry), ``/ground_truth/odom``, ``/ground_truth/end_effector``, then ``/joint_states`` last
-(all joints, position, velocity and effort = the applied, clamped command). Subscribes
+Publishes, per state, the messages of :mod:`vdc_mm_control.ros_common.sim_messages` in its
+order: ``/clock``, ``/localization/odom``, ``/odom`` (wheel-encoder odometry, stamped with the
+wheel sample's time), ``/ground_truth/odom``, ``/ground_truth/end_effector``, then
+``/joint_states`` once per driver group (wheels, then arm), each stamped with its sample time
+(effort: the delivered motor torque, or the clamped command with ideal actuators). Subscribes
 ``/wheel_base_controller/commands`` and ``/arm_controller/commands`` (Float64MultiArray in the
 order of ``wheel_joints``/``arm_joints``) and the latched ``/emergency_stop``.
 

@@ -68,8 +68,7 @@ class VdcControllerNode(Node):
                                    on_change=self._on_params)
         p = self.params
         setup = build_loop(p.values, log=self._log)
-        self.model, self.nominal, self.kin, self.loop = (setup.model, setup.nominal, setup.kin,
-                                                         setup.loop)
+        self.model, self.nominal, self.loop = setup.model, setup.nominal, setup.loop
         self.names = self.model.joint_names
         self._arm_names = frozenset(self.model.arm_joints)
         self.n = len(self.names)
@@ -183,7 +182,7 @@ class VdcControllerNode(Node):
             self.loop.world.add_odometry(*planar_pose(msg))
 
     def _on_world_pose(self, msg: Odometry) -> None:
-        why = self.loop.world.add_world_pose(*planar_pose(msg), time.monotonic())
+        why = self.loop.world.add_world_pose(*planar_pose(msg))
         if why:
             self.reject_world.reject(why)
 
@@ -367,7 +366,7 @@ class VdcControllerNode(Node):
         loop = self.loop
         now = (self.get_clock().now().nanoseconds * 1e-9 if self.timer_mode
                else (loop.last_t or 0.0))
-        values = {**loop.world.status(now, time.monotonic()), **self.reject_world.values()}
+        values = {**loop.world.status(now), **self.reject_world.values()}
         state = values['world pose source']
         if state == 'ok':
             return self.reject_world.level(), 'world pose: correcting the references', values

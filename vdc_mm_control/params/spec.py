@@ -34,7 +34,6 @@ _TYPE_WORDS = {'bool': 'a bool', 'int': 'an integer', 'double': 'a number', 'str
                'bool_array': 'a list of bools', 'int_array': 'a list of integers',
                'double_array': 'a list of numbers', 'string_array': 'a list of strings'}
 
-CheckFn = Callable[[Any], Optional[str]]
 ValidatorFn = Callable[..., Optional[str]]
 
 
@@ -64,7 +63,6 @@ class ParamSpec:
     min_length: Optional[int] = None
     choices: Optional[Sequence[Any]] = None
     read_only: bool = False
-    check: Optional[CheckFn] = None
     max_length: Optional[int] = None
     unique: bool = False
     min_open: bool = False
@@ -204,8 +202,6 @@ def check_value(spec: ParamSpec, value: Any, lengths: Optional[Dict[str, int]] =
         reason = _VALIDATORS[vname](value, *args)
         if reason:
             return reason
-    if spec.check is not None:
-        return spec.check(value)
     return None
 
 

@@ -170,9 +170,10 @@ class MobileManipulatorKinematics:
     def ee_position(self, pose: np.ndarray, q_arm: np.ndarray) -> np.ndarray:
         """World tool point (m) for base pose (x, y, yaw) and arm angles."""
         f = self.arm_fk(q_arm)
-        return self._to_world(pose, f)
+        return self.to_world(pose, f)
 
-    def _to_world(self, pose: np.ndarray, f: np.ndarray) -> np.ndarray:
+    def to_world(self, pose: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """Return the world point [m] of ``f``, a point in base_link, at base pose (x, y, yaw)."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return np.array([pose[0] + c * f[0] - s * f[1], pose[1] + s * f[0] + c * f[1],
                          self.base_height + f[2]])
@@ -196,4 +197,4 @@ class MobileManipulatorKinematics:
         jac[0, nw:] = c * ja[0] - s * ja[1]
         jac[1, nw:] = s * ja[0] + c * ja[1]
         jac[2, nw:] = ja[2]
-        return self._to_world(pose, f), jac
+        return self.to_world(pose, f), jac

@@ -129,14 +129,11 @@ class ParameterSet:
             desc.dynamic_typing = True
             desc.type = ParameterType.PARAMETER_NOT_SET
         try:
-            if desc.dynamic_typing:  # numbers: None (required) or [] are fine as values
-                value = self._node.declare_parameter(spec.name, initial, desc,
-                                                     ignore_override=fixed).value
-            elif initial is None or empty:
-                # required, or an empty list (rclpy would infer BYTE_ARRAY from [])
+            if initial is None and not desc.dynamic_typing:
+                # required: declared by its type (an empty list is dynamic, see above)
                 value = self._node.declare_parameter(spec.name, RCLPY_TYPES[spec.ptype], desc,
                                                      ignore_override=fixed).value
-            else:
+            else:  # numbers with dynamic typing: None (required) or [] are fine as values
                 value = self._node.declare_parameter(spec.name, initial, desc,
                                                      ignore_override=fixed).value
         except ParameterException as exc:  # wrong type or range given as an override

@@ -26,6 +26,7 @@ from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
 from vdc_mm_control.ros_common.messages import make_odometry, sec_to_stamp
 
@@ -123,9 +124,10 @@ class StateMessages:
                _filled(self._truth, TRUTH_FIELDS, truth, stamp),
                _filled(self._ee, EE_FIELDS, ee, stamp)]
         for g, st, values in groups:
-            m = copy.copy(self._joints[g])
+            proto = self._joints[g]
+            m = copy.copy(proto)      # shallow: the header must be its own, not the prototype's
+            m.header = Header(stamp=st, frame_id=proto.header.frame_id)
             k = len(m.name)
-            m.header.stamp = st
             m.position, m.velocity, m.effort = values[:k], values[k:2 * k], values[2 * k:]
             out.append(m)
         return out

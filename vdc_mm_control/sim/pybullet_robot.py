@@ -25,8 +25,9 @@ throughout (m, rad, s, kg, N·m). What pybullet does by itself and what this mod
 * pybullet's default linear/angular body damping (0.04) is set to 0: it is not physics.
 * Efforts are clamped to the URDF effort limits (counted), applied with ``TORQUE_CONTROL`` before
   every physics step (pybullet forgets a torque after one step) and held over the control period.
-  pybullet reports 0 applied torque in that mode, so :class:`SimState` reports the delivered
-  motor torque (mean over the control period; with ideal actuators the clamped command).
+  pybullet reports 0 applied torque in that mode, so :class:`SimState` reports the motor torque
+  the actuators delivered in the physics step that ends at the sample instant (mean over that
+  step; with ideal actuators the clamped command).
 * Ground: an infinite plane collision shape created here (no pybullet_data). Friction is the
   product of the two bodies' coefficients (Bullet's rule); the plane has 1.0, so the wheels'
   and the caster's coefficients are the effective ones. The caster is a low-friction sphere on a
@@ -47,7 +48,7 @@ import pybullet as pb
 
 from vdc_mm_control.core.actuators import resolve_actuators
 from vdc_mm_control.core.urdf import DEFAULT_EE_FRAME, load_description
-from vdc_mm_control.dynamixel.control_table import HOLD_KD, HOLD_KP, model as servo_model
+from vdc_mm_control.dynamixel.control_table import hold_current, model as servo_model
 from vdc_mm_control.errors import ConfigurationError
 from vdc_mm_control.sim.actuation import Actuation
 from vdc_mm_control.sim.localization import LocalizationSettings, LocalizationSource
@@ -317,13 +318,14 @@ class PybulletRobot:
                                      physicsClientId=cid)
         # Actuator models (or the idealised URDF <dynamics> above).
         acts = None
-        if not c.ideal_actuators and (desc.path or c.actuator_file):
+        if not c.ideal_actuators:
             acts = resolve_actuators(desc.path, c.actuator_file)
+        params = acts.for_joints(self.names) if acts is not None else None
         self.actuation: Optional[Actuation] = None
         self.actuator_source = 'ideal (ideal_actuators)' if c.ideal_actuators else \
             'ideal (no actuator file next to the URDF)'
         if acts is not None:
-            self.actuation = Actuation(cid, b, self.idx, acts.for_joints(self.names))
+            self.actuation = Actuation(cid, b, self.idx, params)
             self.actuator_source = acts.path
             self.damping = np.array(self.actuation.viscous)
             self.applied_friction = np.zeros(len(self.idx))
@@ -372,7 +374,6 @@ class PybulletRobot:
         self._applied = [0.0] * len(self.idx)
         self._hold_goal: Optional[List[float]] = None
         # per joint: the driver's torque constant [N m/A] and the current limit [A] of the hold
-        params = acts.for_joints(self.names) if acts is not None else None
         self._hold_limits = [
             (params[j].command_torque_constant, params[j].current_limit) if params is not None
             else (MX64.torque_constant, min(MX64.max_current, self.effort_limits[j]
@@ -483,8 +484,7 @@ class PybulletRobot:
         for k, goal in enumerate(self._hold_goal):
             j = nw + k
             kc, i_max = self._hold_limits[j]
-            amps = HOLD_KP * (goal - q[j]) - HOLD_KD * qd[j]
-            out[j] = kc * max(-i_max, min(i_max, amps))
+            out[j] = kc * hold_current(goal, q[j], qd[j], i_max)
         return out
 
     # ------------------------------------------ the Physics protocol of TimedLoop

@@ -12,7 +12,7 @@ interpolation error is of the order a dt^2 / 8, ~1e-6 m here).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -29,22 +29,14 @@ def _stamp_ns(header) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _quat_to_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 @dataclass
 class RunData:
     """Time series of one run, keyed by header stamp [ns]."""
 
-    joint_names: List[str] = field(default_factory=list)
-    joints: Dict[int, np.ndarray] = field(default_factory=dict)
+    joint_stamps: Set[int] = field(default_factory=set)      # of the /joint_states messages
     ee_truth: Dict[int, np.ndarray] = field(default_factory=dict)
-    ground_truth: Dict[int, tuple] = field(default_factory=dict)
-    odom: Dict[int, tuple] = field(default_factory=dict)
+    ground_truth: Dict[int, np.ndarray] = field(default_factory=dict)   # platform position [m]
+    odom: Dict[int, np.ndarray] = field(default_factory=dict)
     ee_desired: Dict[int, np.ndarray] = field(default_factory=dict)
     ee_actual_odom: Dict[int, np.ndarray] = field(default_factory=dict)
     effort_names: List[str] = field(default_factory=list)
@@ -68,27 +60,14 @@ def read_run(bag_path: str) -> RunData:
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic
             if topic == '/joint_states':
-                # one message per driver group: merged by name, one entry per stamp
-                for name in msg.name:
-                    if name not in data.joint_names:
-                        data.joint_names.append(name)
-                merged = data.joints.get(_stamp_ns(msg.header))
-                if merged is None:
-                    merged = np.full(len(data.joint_names), np.nan)
-                elif merged.size < len(data.joint_names):
-                    merged = np.concatenate([merged, np.full(len(data.joint_names)
-                                                             - merged.size, np.nan)])
-                for name, value in zip(msg.name, msg.position):
-                    merged[data.joint_names.index(name)] = value
-                data.joints[_stamp_ns(msg.header)] = merged
+                data.joint_stamps.add(_stamp_ns(msg.header))   # the distinct sample stamps
             elif topic == '/ground_truth/end_effector':
                 data.ee_truth[_stamp_ns(msg.header)] = np.array(
                     [msg.point.x, msg.point.y, msg.point.z])
             elif topic in ('/ground_truth/odom', '/odom'):
-                p, o = msg.pose.pose.position, msg.pose.pose.orientation
+                p = msg.pose.pose.position
                 target = data.ground_truth if topic == '/ground_truth/odom' else data.odom
-                target[_stamp_ns(msg.header)] = (np.array([p.x, p.y, p.z]),
-                                                 _quat_to_matrix(o.x, o.y, o.z, o.w))
+                target[_stamp_ns(msg.header)] = np.array([p.x, p.y, p.z])
             elif topic == '/vdc_controller/end_effector/desired':
                 data.ee_desired[_stamp_ns(msg.header)] = np.array(
                     [msg.point.x, msg.point.y, msg.point.z])
@@ -236,6 +215,6 @@ def odometry_drift(data: RunData, window: Optional[float] = None) -> Optional[fl
     if not stamps:
         return None
     stamp = max(stamps)
-    truth_p = np.array([data.ground_truth[t][0] for t in truth_t])
+    truth_p = np.array([data.ground_truth[t] for t in truth_t])
     p = np.array([np.interp(stamp, truth_t, truth_p[:, k]) for k in range(2)])
-    return float(np.linalg.norm(data.odom[stamp][0][:2] - p))
+    return float(np.linalg.norm(data.odom[stamp][:2] - p))

@@ -173,7 +173,7 @@ def simulate(values: Dict[str, dict], bag_path: Optional[str], settle: float,
                         if loop.world is not None:
                             loop.world.add_odometry(*planar_pose(msg))
                     elif topic == '/localization/odom' and loop.world is not None:
-                        loop.world.add_world_pose(*planar_pose(msg), time.monotonic())
+                        loop.world.add_world_pose(*planar_pose(msg))
             return result
 
         def control(t: float):

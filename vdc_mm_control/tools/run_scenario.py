@@ -210,7 +210,7 @@ def analyse(bag_dir: str, out_dir: str, entries: Sequence[NodeEntry], info: Dict
     # runs of a lockstep stack, however loaded the machine); what depends on the wall clock is
     # kept apart under 'timing'.
     first = min(data.ee_desired) if data.ee_desired else 0
-    steps = sum(1 for stamp in data.joints if stamp >= first)   # one per simulated state
+    steps = sum(1 for stamp in data.joint_stamps if stamp >= first)   # one per simulated state
     run_wall = info.get('run_wall_time_s') or info['wall_time_s']
     out.update({
         'controller_type': cparams.get('controller_type', 'vdc'),

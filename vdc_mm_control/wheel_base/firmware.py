@@ -140,7 +140,6 @@ class Firmware:
         self.duty = [0, 0]                # permille
         self.enc_base = [encoder_offset, encoder_offset]
         self.enc = [encoder_offset, encoder_offset]
-        self._prev_raw: Optional[List[int]] = None
         self._reset_encoders = False      # RESET_ENCODERS received, applied at the next tick
         self.velocity_filter = McuVelocityFilter(2, 1_000_000 // defaults.current_loop_us)
         self.velocity_pwm = [0, 0]
@@ -306,15 +305,12 @@ class Firmware:
         elif vbat_mv >= self.d.undervoltage_clear_mv:
             self.undervoltage = False
         self.current_ma = list(current_ma)
-        if self._prev_raw is None:
-            self._prev_raw = list(raw_counts)
         if self._reset_encoders:
             self.enc_base = [-r for r in raw_counts]
             self._reset_encoders = False
         self.velocity_filter.update(raw_counts)
         for k in (0, 1):
             self.enc[k] = _wrap32(self.enc_base[k] + raw_counts[k])
-        self._prev_raw = list(raw_counts)
         if (self.mode != p.Mode.DISABLED
                 and self.time_us - self.last_accept_us > self.watchdog_ms * 1000):
             self._set_mode(p.Mode.DISABLED)
@@ -382,7 +378,7 @@ class Firmware:
         if self.undervoltage:
             flags |= p.Fault.UNDERVOLTAGE
         self._period_flags = 0
-        v16 = [_clamp(self.velocity(k) >> 1, -32768, 32767) for k in (0, 1)]
+        v16 = [_clamp(self.velocity_filter.telemetry(k), -32768, 32767) for k in (0, 1)]
         c16 = [_clamp(c, -32768, 32767) for c in self.current_ma]
         return p.Telemetry(self.time_us % INT32, self.enc[0], self.enc[1], v16[0], v16[1],
                            c16[0], c16[1], self.duty[0], self.duty[1],

@@ -22,6 +22,7 @@ import math
 from typing import Tuple
 
 from vdc_mm_control.core.actuators import ActuatorParams, rl_current_step
+from vdc_mm_control.core.diff_drive import arc_step
 
 
 @dataclass(frozen=True)
@@ -145,11 +146,7 @@ class BasePlant:
         r, bsep = self.base.wheel_radius, self.base.wheel_separation
         ds = 0.5 * r * (d_r + d_l)
         dth = r * (d_r - d_l) / bsep
-        half = 0.5 * dth
-        k = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
-        mid = self.yaw + half
-        self.x += ds * k * math.cos(mid)
-        self.y += ds * k * math.sin(mid)
+        self.x, self.y = arc_step(self.x, self.y, self.yaw, ds, dth)
         self.yaw += dth
 
 
