@@ -88,16 +88,17 @@ def test_batch_messages_are_the_dds_stacks_bit_for_bit(both):
     assert set(dds) == set(batch) == set(COMPARED)
     for topic in COMPARED:
         a, b = dds[topic], batch[topic]
-        # the runs stop on the same simulated time; the DDS stack may record one state more
-        # (stopped by the wall clock), the controller's shutdown zero command, the batch the
-        # last state's answer: compare what both hold
+        # the runs stop on the same simulated time; the DDS stack records on while its nodes
+        # stop (by the wall clock: a few states more, or a few hundred on a loaded machine)
+        # and the controller's shutdown zero command, the batch the last state's answer:
+        # compare what both hold
         n = min(len(a), len(b))
         if topic.endswith('/commands'):
             n -= 1
         assert n > 2000 or topic in ('/vdc_controller/joint_trajectory',
                                      '/trajectory_node/desired_path',
                                      '/localization/odom'), (topic, n)
-        assert abs(len(a) - len(b)) <= 2, (topic, len(a), len(b))
+        assert len(b) - len(a) <= 2, (topic, len(a), len(b))     # the DDS run lost none
         first = next((i for i in range(n) if a[i] != b[i]), None)
         assert first is None, f'{topic}: message {first} differs'
 

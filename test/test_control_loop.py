@@ -214,6 +214,23 @@ def test_a_source_restart_starts_over(model):
     assert any('went back in time' in msg for _, msg in log)
 
 
+def test_a_malformed_state_from_the_past_is_refused_without_a_restart(model):
+    """Bad input loses nothing: a refused sample does not restart the loop first."""
+    loop, log = make_loop(model)
+    for k in range(5):
+        feed(loop, 10.0 + k * T)
+        loop.step(10.0 + k * T, k * T)
+    loop.set_trajectory(model.joint_names, *ramp(Q0, np.full(5, 0.1)), stamp=10.0)
+    stamps = loop.states.stamp.copy()
+    with pytest.raises(MessageError, match='non-finite'):
+        feed(loop, 0.0, q=np.where(np.arange(5) == 3, np.nan, Q0), wall=1.0)
+    assert loop.restarts == 0 and loop.pending is not None
+    assert np.array_equal(loop.states.stamp, stamps)
+    assert not any('went back in time' in msg for _, msg in log)
+    feed(loop, 0.0, wall=1.0)                               # the same, well formed: a restart
+    assert loop.restarts == 1 and loop.pending is None
+
+
 @pytest.mark.parametrize('change, match', [
     (lambda n, t, p, v, a: (n[:4] + [n[0]], t, p, v, a), 'listed twice'),
     (lambda n, t, p, v, a: (n, t, np.where(np.arange(5) == 2, 1e308, p), v, a), 'beyond'),

@@ -47,8 +47,11 @@ class Recorder:
         self.errors = []     # (wall, arm tracking errors)
         probe.node.create_subscription(Float64MultiArray, '/arm_controller/commands',
                                        self._on_cmd, qos.COMMAND)
+        # the controller's QoS (best effort): the probe sees the states the controller sees
+        # (with a reliable reader it once got none from the restarted simulator for 10 s, the
+        # controller all of them)
         probe.node.create_subscription(JointState, '/joint_states', self._on_js,
-                                       qos.STATE_PUB)
+                                       qos.STATE_SUB)
         probe.node.create_subscription(JointState, '/vdc_controller/tracking_error',
                                        self._on_err, qos.MONITOR)
         self.estop = probe.publisher(Bool, '/emergency_stop', qos.LATCHED)

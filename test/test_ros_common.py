@@ -1,6 +1,7 @@
 """The shared node helpers: parameter validation, command/state parsing, diagnostics."""
 
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from rclpy.node import Node
@@ -13,8 +14,8 @@ from vdc_mm_control.params.rcl_yaml import parse_ros_arguments
 from vdc_mm_control.params.resolver import load_sources
 from vdc_mm_control.ros_common.diagnostics import Diagnostics, RejectLog, WARN
 from vdc_mm_control.ros_common.messages import (JointStateCache, make_command, parse_command,
-                                                quaternion_to_yaw, sec_to_stamp, stamp_to_sec,
-                                                yaw_to_quaternion)
+                                                planar_pose, quaternion_to_yaw, sec_to_stamp,
+                                                stamp_to_sec, yaw_to_quaternion)
 from vdc_mm_control.ros_common.params import ParameterSet, ParamSpec, use_startup_sources
 
 SPECS = (
@@ -109,6 +110,39 @@ def test_joint_state_cache_merges_by_name():
     with pytest.raises(MessageError):
         c.update(js(['a'], [float('inf')], [0.0]))
     assert np.allclose(c.position, [1, 2, 3])
+
+
+def test_joint_state_cache_tells_a_restarted_source_only_for_a_valid_message():
+    c = JointStateCache(['a', 'b'])
+    restarts = []
+    c.update(js(['a'], [1.0], [0.0], t=5.0), on_went_back=restarts.append)
+    c.update(js(['b'], [2.0], [0.0], t=3.0), on_went_back=restarts.append)   # another source
+    assert restarts == []
+    with pytest.raises(MessageError):
+        c.update(js(['a'], [float('nan')], [0.0], t=1.0), on_went_back=restarts.append)
+    assert restarts == [] and c.oldest_stamp() == pytest.approx(3.0)
+    c.update(js(['a', 'x'], [4.0, 0.0], [0.0, 0.0], t=1.0), on_went_back=restarts.append)
+    assert restarts == [pytest.approx(5.0)] and c.position[0] == 4.0
+
+
+def _odometry(x=1.0, y=-2.0, q=(0.0, 0.0, 0.0, 1.0), t=3.25):
+    msg = Odometry()
+    msg.header.stamp = sec_to_stamp(t)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = q
+    return msg
+
+
+def test_planar_pose_refuses_what_has_no_yaw():
+    t, (x, y, yaw) = planar_pose(_odometry(q=yaw_to_quaternion(0.7)))
+    assert (t, x, y) == (3.25, 1.0, -2.0) and yaw == pytest.approx(0.7)
+    with pytest.raises(MessageError, match='unit quaternion'):
+        planar_pose(_odometry(q=(0.0, 0.0, 0.0, 0.0)))        # an unset orientation
+    with pytest.raises(MessageError, match='unit quaternion'):
+        planar_pose(_odometry(q=(0.0, 0.0, 0.5, 0.5)))
+    with pytest.raises(MessageError, match='non-finite'):
+        planar_pose(_odometry(y=float('nan')))
 
 
 def test_time_and_yaw_helpers():

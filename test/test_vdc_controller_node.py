@@ -1,7 +1,10 @@
 """The vdc_controller node as a real process over DDS: start-up, control, bad input, safety."""
 
+import time
+
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 from node_process import NodeProcess
 import numpy as np
 import pytest
@@ -17,7 +20,7 @@ from vdc_mm_control.core.baselines import reduced_dynamics
 from vdc_mm_control.core.model import RobotModel
 from vdc_mm_control.resources import default_urdf
 from vdc_mm_control.ros_common import qos
-from vdc_mm_control.ros_common.messages import make_joint_state, sec_to_stamp
+from vdc_mm_control.ros_common.messages import make_joint_state, make_odometry, sec_to_stamp
 
 NAMES = ['wheel_right_joint', 'wheel_left_joint', 'arm_joint_1', 'arm_joint_2', 'arm_joint_3']
 Q0 = np.array([0.3, -0.2, -0.14, -0.04, 1.8])
@@ -84,6 +87,20 @@ class Harness:
         assert self.probe.spin_until(lambda: len(self.arm) > n and len(self.wheel) > m,
                                      timeout), f'no command for the state at t = {t}'
         return np.array(list(self.wheel[-1].data) + list(self.arm[-1].data))
+
+    def fresh_states(self, now, count=10, timeout=10.0):
+        """
+        Publish ``count`` states stamped ``now()`` 30 ms apart, more until an arm command came.
+
+        The probe's subscription may match the controller's arm publisher late.
+        """
+        deadline = time.monotonic() + timeout
+        k = 0
+        while k < count or (not self.arm and time.monotonic() < deadline):
+            self.state(now())
+            self.probe.spin_for(0.03)
+            k += 1
+        assert self.arm, f'no arm command after {k} fresh states'
 
     def diag_value(self, key):
         for msg in reversed(self.diag):
@@ -179,6 +196,32 @@ def test_on_state_control_safety_and_bad_input(ros_node):
         assert proc.stop() == 0, proc.output
 
 
+def test_malformed_poses_are_refused_and_a_baseline_does_not_reset(ros_node):
+    """/odom and /localization/odom without a yaw (an unset quaternion, a NaN): counted, unused."""
+    with NodeProcess('vdc_controller', params={'controller_type': 'pd'}) as proc:
+        h = Harness(ros_node)
+        odom = ros_node.publisher(Odometry, '/odom', qos.STATE_PUB)
+        world = ros_node.publisher(Odometry, '/localization/odom', qos.STATE_PUB)
+        assert ros_node.wait_for_subscribers(world, 1, timeout=20), proc.output
+        assert ros_node.wait_for_subscribers(odom, 1, timeout=20), proc.output
+        unset = make_odometry(sec_to_stamp(0.5), 0.1, 0.0, 0.0, 0.0, 0.0)
+        unset.pose.pose.orientation.w = 0.0
+        nan = make_odometry(sec_to_stamp(0.6), float('nan'), 0.0, 0.0, 0.0, 0.0)
+        for msg in (unset, nan):
+            world.publish(msg)
+        odom.publish(unset)
+        assert ros_node.spin_until(
+            lambda: (h.diag_value('/localization/odom rejected'), h.diag_value('/odom rejected'),
+                     h.diag_value('world poses rejected')) == ('2', '1', '2'), timeout=10.0), (
+            h.diag_value('/localization/odom rejected'), h.diag_value('/odom rejected'),
+            proc.output)
+        assert h.diag_value('/localization/odom last rejection') == 'non-finite pose'
+        assert h.diag_value('world poses') == '0'
+        res = ros_node.call(Trigger, '/vdc_controller/reset_adaptation', Trigger.Request())
+        assert not res.success and 'does not adapt' in res.message
+        assert proc.stop() == 0, proc.output
+
+
 def test_timer_mode_stale_input_gives_zero_effort(ros_node):
     params = {'control_mode': 'timer', 'control_rate': 50.0, 'input_timeout': 0.2}
     with NodeProcess('vdc_controller', params=params) as proc:
@@ -193,9 +236,7 @@ def test_timer_mode_stale_input_gives_zero_effort(ros_node):
 
         def now():
             return clock.now().nanoseconds * 1e-9
-        for _ in range(10):  # fresh states: gravity compensation
-            h.state(now())
-            ros_node.spin_for(0.03)
+        h.fresh_states(now)  # fresh states: gravity compensation
         g, limits = gravity_torque(Q0)
         assert np.allclose(list(h.wheel[-1].data) + list(h.arm[-1].data),
                            np.clip(g, -limits, limits), atol=1e-6)
@@ -229,9 +270,7 @@ def test_timer_mode_holds_before_a_trajectory_and_refuses_future_stamps(ros_node
 
         def now():
             return clock.now().nanoseconds * 1e-9
-        for _ in range(10):  # fresh states, no trajectory: the arm is held (gravity, no wheels)
-            h.state(now())
-            ros_node.spin_for(0.03)
+        h.fresh_states(now)  # fresh states, no trajectory: the arm is held (gravity, no wheels)
         g, limits = gravity_torque(Q0)
         assert np.allclose(list(h.arm[-1].data), g[2:], atol=1e-6), proc.output
         assert np.all(np.array(h.wheel[-1].data) == 0.0)

@@ -10,7 +10,7 @@ at which it was received, so staleness can be judged on both clocks.
 from __future__ import annotations
 
 import math
-from typing import List, Optional, Sequence
+from typing import Callable, List, Optional, Sequence
 
 import numpy as np
 
@@ -39,12 +39,20 @@ class JointStateBuffer:
         self.wall = np.full(n, -math.inf)    # per joint, when it was received [s, monotonic]
 
     def merge(self, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
-              effort: Sequence[float], stamp: float, wall: float = math.nan) -> List[int]:
+              effort: Sequence[float], stamp: float, wall: float = math.nan,
+              on_went_back: Optional[Callable[[float], None]] = None) -> List[int]:
         """
         Merge one sample; return the indices of our joints it carried.
 
         ``effort`` may be empty. Raises MessageError (naming the problem) for inconsistent lengths,
-        a duplicate joint name, a non-finite stamp or a non-finite position/velocity of ours.
+        a duplicate joint name, a non-finite stamp or a non-finite position/velocity of ours;
+        nothing is changed then.
+
+        Each source stamps its own joints in increasing order: a valid sample older than the
+        newest earlier sample of one of its joints means that its source restarted (a new
+        simulation, a rebooted driver). It first calls ``on_went_back`` with that earlier stamp
+        (which may :meth:`forget`), then is merged. Joints of different sources may well arrive
+        out of order: only the sample's own joints are compared.
         """
         k = len(names)
         if len(position) != k or len(velocity) != k:
@@ -64,6 +72,10 @@ class JointStateBuffer:
                 if not (math.isfinite(position[j]) and math.isfinite(velocity[j])):
                     raise MessageError(f'non-finite state for joint {name!r}')
                 hits.append((i, j))
+        if on_went_back is not None and hits:
+            newest = max(self.stamp[i] for i, _ in hits)
+            if math.isfinite(newest) and stamp < newest - 1e-9:
+                on_went_back(float(newest))
         has_effort = len(effort) == k
         for i, j in hits:
             self.position[i] = position[j]
@@ -73,18 +85,6 @@ class JointStateBuffer:
             self.stamp[i] = stamp
             self.wall[i] = wall
         return [i for i, _ in hits]
-
-    def went_back(self, names: Sequence[str], stamp: float) -> Optional[float]:
-        """
-        Return the newest earlier stamp of ``names`` if ``stamp`` precedes it, else None.
-
-        Each source stamps its own joints in increasing order; a sample older than the previous
-        one of the same joint means that the source restarted (a new simulation, a rebooted
-        driver). Joints of different sources may well arrive out of order: they are not compared.
-        """
-        previous = [self.stamp[i] for i in (self._index.get(n) for n in names) if i is not None]
-        newest = max(previous, default=-math.inf)
-        return float(newest) if math.isfinite(newest) and stamp < newest - 1e-9 else None
 
     def complete(self, indices: Optional[Sequence[int]] = None) -> bool:
         """Return whether every joint (of ``indices``) has been received at least once."""

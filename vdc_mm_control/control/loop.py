@@ -189,11 +189,10 @@ class ControlLoop:
                         velocity: Sequence[float], effort: Sequence[float], stamp: float,
                         wall: float) -> int:
         """Merge a joint state sample; return how many of our joints it carried."""
-        before = self.states.went_back(names, stamp)
-        if before is not None:
+        def went_back(before: float) -> None:
             self._restart(f'joint states went back in time from {before:.3f} s to '
                           f'{stamp:.3f} s: their source restarted')
-        hits = self.states.merge(names, position, velocity, effort, stamp, wall)
+        hits = self.states.merge(names, position, velocity, effort, stamp, wall, went_back)
         obs = self.wheel_observer
         if obs is not None:
             st = self.states

@@ -175,6 +175,12 @@ class WorldCorrection:
         return np.array([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]),
                          _wrap(a[2] + f * _wrap(b[2] - a[2]))])
 
+    def refuse(self, why: str) -> str:
+        """Count a world pose not used (also one refused before it got here); return ``why``."""
+        self.rejected += 1
+        self.last_rejection = why
+        return why
+
     def add_world_pose(self, stamp: float, pose) -> str:
         """Fuse a world pose of ``stamp`` [s]; return '' or why it was not used."""
         pose = np.asarray(pose, dtype=float)
@@ -189,9 +195,7 @@ class WorldCorrection:
                    f'[{self._odom_t[0] if self._odom_t else math.nan:.3f}, '
                    f'{self._odom_t[-1] if self._odom_t else math.nan:.3f}] s')
         if why:
-            self.rejected += 1
-            self.last_rejection = why
-            return why
+            return self.refuse(why)
         measured = compose(pose, inverse(odom))
         if not self.has_estimate or self.last_pose_time is None:
             self.transform = measured

@@ -36,8 +36,8 @@ from vdc_mm_control.planning.paths import validate_waypoints, waypoint_times_fro
 from vdc_mm_control.planning.planner import PlanResult
 from vdc_mm_control.resources import default_urdf
 from vdc_mm_control.ros_common import diagnostics as diag, qos
-from vdc_mm_control.ros_common.messages import (JointStateCache, plan_messages,
-                                                quaternion_to_yaw, stamp_to_sec)
+from vdc_mm_control.ros_common.messages import (JointStateCache, plan_messages, planar_pose,
+                                                stamp_to_sec)
 from vdc_mm_control.ros_common.node_main import main_for
 from vdc_mm_control.ros_common.params import ParameterSet
 
@@ -110,11 +110,8 @@ class TrajectoryNode(Node):
     # -- inputs -----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         t = stamp_to_sec(msg.header.stamp)
-        before = self.states.went_back(msg.name, t)
-        if before is not None:
-            self._restarted(before, t)
         try:
-            if self.states.update(msg) == 0:
+            if self.states.update(msg, on_went_back=lambda t0: self._restarted(t0, t)) == 0:
                 return
         except MessageError as exc:
             self.reject_js.reject(str(exc))
@@ -135,16 +132,12 @@ class TrajectoryNode(Node):
             self.pending = self._from_parameter()
 
     def _on_odom(self, msg: Odometry) -> None:
-        p = msg.pose.pose.position
-        o = msg.pose.pose.orientation
-        values = (p.x, p.y, o.x, o.y, o.z, o.w)
-        if not all(math.isfinite(v) for v in values):
-            self.reject_odom.reject('non-finite pose')
+        try:
+            _, pose = planar_pose(msg)
+        except MessageError as exc:
+            self.reject_odom.reject(str(exc))
             return
-        if abs(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w - 1.0) > 1e-3:
-            self.reject_odom.reject('orientation is not a unit quaternion')
-            return
-        self.odom_pose = np.array([p.x, p.y, quaternion_to_yaw(o.x, o.y, o.z, o.w)])
+        self.odom_pose = np.array(pose)
         self._try_plan()
 
     def _on_path(self, msg: Path) -> None:

@@ -98,6 +98,7 @@ class VdcControllerNode(Node):
         self.create_subscription(JointState, '/joint_states', self._on_joint_state, state_qos)
         self.create_subscription(Odometry, '/odom', self._on_odom, state_qos)
         self.reject_world = diag.RejectLog(self, '/localization/odom')
+        self.reject_odom = diag.RejectLog(self, '/odom')
         if self.loop.world is not None:
             self.create_subscription(Odometry, '/localization/odom', self._on_world_pose,
                                      state_qos)
@@ -179,10 +180,16 @@ class VdcControllerNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         if self.loop.world is not None:
-            self.loop.world.add_odometry(*planar_pose(msg))
+            try:
+                self.loop.world.add_odometry(*planar_pose(msg))
+            except MessageError as exc:
+                self.reject_odom.reject(str(exc))
 
     def _on_world_pose(self, msg: Odometry) -> None:
-        why = self.loop.world.add_world_pose(*planar_pose(msg))
+        try:
+            why = self.loop.world.add_world_pose(*planar_pose(msg))
+        except MessageError as exc:
+            why = self.loop.world.refuse(str(exc))
         if why:
             self.reject_world.reject(why)
 
@@ -366,10 +373,12 @@ class VdcControllerNode(Node):
         loop = self.loop
         now = (self.get_clock().now().nanoseconds * 1e-9 if self.timer_mode
                else (loop.last_t or 0.0))
-        values = {**loop.world.status(now), **self.reject_world.values()}
+        values = {**loop.world.status(now), **self.reject_world.values(),
+                  **self.reject_odom.values()}
         state = values['world pose source']
         if state == 'ok':
-            return self.reject_world.level(), 'world pose: correcting the references', values
+            level = max(self.reject_world.level(), self.reject_odom.level())
+            return level, 'world pose: correcting the references', values
         if state == 'lost':
             return diag.WARN, ('world pose lost: odometry only since '
                                f"{values['world pose age [s]']:.2f} s"), values

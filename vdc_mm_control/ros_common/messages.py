@@ -9,7 +9,7 @@ quaternion).
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -70,10 +70,16 @@ class JointStateCache(JointStateBuffer):
     (MessageError) and nothing is updated.
     """
 
-    def update(self, msg: JointState, wall: float = math.nan) -> int:
-        """Merge ``msg``; return how many of our joints it carried, raise MessageError if bad."""
+    def update(self, msg: JointState, wall: float = math.nan,
+               on_went_back: Optional[Callable[[float], None]] = None) -> int:
+        """
+        Merge ``msg``; return how many of our joints it carried, raise MessageError if bad.
+
+        ``on_went_back``: as in :meth:`JointStateBuffer.merge` (a valid message older than the
+        last one of its joints: its source restarted).
+        """
         return len(self.merge(msg.name, msg.position, msg.velocity, msg.effort,
-                              stamp_to_sec(msg.header.stamp), wall))
+                              stamp_to_sec(msg.header.stamp), wall, on_went_back))
 
 
 def make_joint_state(names: Sequence[str], position: Sequence[float],
@@ -153,10 +159,24 @@ class Float64ArrayTemplate:
         return self._head + np.asarray(values, dtype='<f8').tobytes()
 
 
+#: How far |q|^2 of an orientation may be off 1 (an unset orientation is all zeros: |q|^2 = 0).
+QUATERNION_TOLERANCE = 1e-3
+
+
 def planar_pose(msg: Odometry) -> tuple:
-    """Return (stamp [s], (x [m], y [m], yaw [rad])) of an Odometry message's pose."""
+    """
+    Return (stamp [s], (x [m], y [m], yaw [rad])) of an Odometry message's pose.
+
+    Raises MessageError for a non-finite position or orientation, or an orientation that is not a
+    unit quaternion (| |q|^2 - 1 | > QUATERNION_TOLERANCE): its yaw would mean nothing.
+    """
     p = msg.pose.pose
     o = p.orientation
+    values = (p.position.x, p.position.y, o.x, o.y, o.z, o.w)
+    if not all(math.isfinite(v) for v in values):
+        raise MessageError('non-finite pose')
+    if abs(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w - 1.0) > QUATERNION_TOLERANCE:
+        raise MessageError('orientation is not a unit quaternion')
     return (stamp_to_sec(msg.header.stamp),
             (p.position.x, p.position.y, quaternion_to_yaw(o.x, o.y, o.z, o.w)))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import threading
@@ -16,6 +17,7 @@ from vdc_mm_control.errors import StartupError
 from vdc_mm_control.params import COMMON, has_specs, parse_ros_arguments, specs
 from vdc_mm_control.params.rcl_yaml import Section
 from vdc_mm_control.params.resolver import load_sources, node_specs, resolve_specs
+from vdc_mm_control.ros_common import DUMP_STACKS_SIGNAL
 from vdc_mm_control.ros_common.params import ParameterSet, use_startup_sources
 
 #: Exit codes: 0 clean stop, 1 runtime failure, 2 bad parameter or failed start-up.
@@ -107,6 +109,7 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
     package's resolver computed from them (``ros_common/params.py``, docs/parameters.md).
     """
     argv = list(sys.argv if args is None else args)
+    faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
     try:
         use_startup_sources(check_parameters(argv, spec_name(factory)))
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

@@ -21,6 +21,7 @@ from typing import IO, List, Optional, Sequence
 
 from vdc_mm_control.errors import VdcMmError
 from vdc_mm_control.params.rcl_yaml import read_parameter_file
+from vdc_mm_control.ros_common import DUMP_STACKS_SIGNAL
 from vdc_mm_control.tools.stack_description import (load_stack, NodeEntry, overrides_yaml,
                                                     parse_overrides)
 
@@ -63,17 +64,32 @@ class StackProcesses:
         return [e.executable for e in self.entries]
 
     def stop(self, timeout: float = 15.0) -> List[int]:
-        """SIGINT every node, last started first; return the exit codes (killed: -9)."""
+        """
+        SIGINT every node, last started first; return the exit codes (killed: -9).
+
+        A node still running ``timeout`` s after the SIGINT is asked for its threads' Python
+        stacks (``DUMP_STACKS_SIGNAL``: they go to its log), then killed with its group.
+        """
         codes: List[int] = []
         for proc in reversed(self.procs):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        for proc in reversed(self.procs):
+        deadline = time.monotonic() + timeout
+        for entry, proc in reversed(list(zip(self.entries, self.procs))):
             try:
-                proc.wait(timeout=timeout)
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.0))
             except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+                proc.send_signal(DUMP_STACKS_SIGNAL)
+                try:
+                    proc.wait(timeout=1.0)
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+                where = (os.path.join(self.log_dir, f'{entry.executable}.log') if self.log_dir
+                         else 'its output')
+                print(f'vdc_stack: {entry.executable} did not stop within {timeout:.0f} s of '
+                      f"SIGINT: killed (its threads' stacks are in {where})", file=sys.stderr,
+                      flush=True)
             codes.append(proc.returncode)
         for f in self._logs:
             f.close()
