@@ -10,7 +10,7 @@ controller follows it; one arc per knot interval where only the knots matter).
 import os
 import xml.etree.ElementTree as ET
 
-from hypothesis import assume, given, HealthCheck, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -429,32 +429,44 @@ def test_fixed_base_arm(tmp_path):
     assert os.path.exists(path)
 
 
-@settings(max_examples=12, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(0.2, 0.55)),
-                min_size=1, max_size=3),
-       st.floats(8.0, 30.0))
-def test_random_waypoints_planned_within_1mm_or_refused(kin, oracle, points, duration):
-    """Never a silent wrong trajectory: either FK follows the path or a PlanningError says why."""
-    waypoints = [P_EI] + [tuple(p) for p in points]
-    assume(np.min(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)) > 0.3)
-    try:
-        result = TrajectoryPlanner(kin).plan(waypoints, duration, measured_state(), 0.05)
-    except PlanningError as exc:
-        # or the check of the interpolated motion refuses the sample period with its reason
-        # (e.g. P_ei, (0, 1, 0.5), (0, 0, 0.5) in 8 s: 4.7 mm between knots at 0.05 s)
-        assert isinstance(exc, (InvalidWaypointsError, UnreachableWaypointError,
-                                JointLimitError)) or (
-            'between knots' in str(exc) and 'use sample_period <=' in str(exc)), exc
-        if isinstance(exc, UnreachableWaypointError):
-            assert 1 <= exc.index < len(waypoints)
-        return
-    traj = result.trajectory
-    path_err, drift, _, _ = oracle.path_errors(result, sub=4)
-    assert path_err < 1e-3 and drift < 1e-9
-    desired = result.workspace.sample(path_knots(result)[1])[0]
-    assert np.all(traj.positions[:, 2:] >= kin.arm_lower)
-    assert np.all(traj.positions[:, 2:] <= kin.arm_upper)
-    assert np.all(np.abs(traj.velocities) <= kin.velocity_limits)
-    zmin, zmax = TrajectoryPlanner(kin).ik.height_range()
-    assert np.all((desired[:, 2] > zmin) & (desired[:, 2] < zmax))
+def test_random_waypoints_planned_within_1mm_or_refused(kin, oracle):
+    """
+    Never a silent wrong trajectory: either FK follows the path or a PlanningError says why.
+
+    Random waypoints (derandomised: the same 12 examples every run, so that both outcomes are
+    known to be exercised, not one of them vacuously).
+    """
+    outcomes = []
+
+    @settings(max_examples=12, deadline=None, derandomize=True, database=None)
+    @given(st.lists(st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(0.2, 0.55)),
+                    min_size=1, max_size=3),
+           st.floats(8.0, 30.0))
+    def check(points, duration):
+        waypoints = [P_EI] + [tuple(p) for p in points]
+        assume(np.min(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)) > 0.3)
+        try:
+            result = TrajectoryPlanner(kin).plan(waypoints, duration, measured_state(), 0.05)
+        except PlanningError as exc:
+            # or the check of the interpolated motion refuses the sample period with its reason
+            # (e.g. P_ei, (0, 1, 0.5), (0, 0, 0.5) in 8 s: 4.7 mm between knots at 0.05 s)
+            assert isinstance(exc, (InvalidWaypointsError, UnreachableWaypointError,
+                                    JointLimitError)) or (
+                'between knots' in str(exc) and 'use sample_period <=' in str(exc)), exc
+            if isinstance(exc, UnreachableWaypointError):
+                assert 1 <= exc.index < len(waypoints)
+            outcomes.append('refused')
+            return
+        traj = result.trajectory
+        path_err, drift, _, _ = oracle.path_errors(result, sub=4)
+        assert path_err < 1e-3 and drift < 1e-9
+        desired = result.workspace.sample(path_knots(result)[1])[0]
+        assert np.all(traj.positions[:, 2:] >= kin.arm_lower)
+        assert np.all(traj.positions[:, 2:] <= kin.arm_upper)
+        assert np.all(np.abs(traj.velocities) <= kin.velocity_limits)
+        zmin, zmax = TrajectoryPlanner(kin).ik.height_range()
+        assert np.all((desired[:, 2] > zmin) & (desired[:, 2] < zmax))
+        outcomes.append('planned')
+
+    check()
+    assert outcomes.count('planned') >= 3 and 'refused' in outcomes, outcomes

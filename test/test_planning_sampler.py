@@ -144,15 +144,24 @@ def test_vectorised_sampling_equals_sampling_one_by_one(knots, order):
 
 
 def test_knot_rates_rest_at_both_ends():
+    """
+    The clamped C2 cubic spline's rates, checked by its definition (not by the implementation).
+
+    The cubic Hermite pieces through the knots with the published velocities have equal second
+    derivatives on both sides of every interior knot (C2), equal to the published acceleration;
+    the ends rest (zero velocity, and zero acceleration as published). Uneven knot spacing.
+    """
     from vdc_mm_control.planning.joint_trajectory import knot_rates
     rng = np.random.default_rng(12)
-    t = np.linspace(0.0, 3.0, 31)
+    t = np.cumsum(rng.uniform(0.05, 0.2, size=31)) - 0.05
     p = np.cumsum(rng.normal(size=(31, 2)), axis=0)
     vel, acc = knot_rates(t, p)
     np.testing.assert_array_equal(vel[[0, -1]], 0.0)
     np.testing.assert_array_equal(acc[[0, -1]], 0.0)
-    # interior: the clamped spline's
-    from vdc_mm_control.planning.joint_trajectory import clamped_spline_rates
-    v2, a2 = clamped_spline_rates(t, p, np.zeros(2), np.zeros(2))
-    np.testing.assert_allclose(vel, v2)
-    np.testing.assert_allclose(acc[1:-1], a2[1:-1])
+    h = np.diff(t)[:, None]
+    dp = np.diff(p, axis=0)
+    left = 6.0 * dp / h ** 2 - (4.0 * vel[:-1] + 2.0 * vel[1:]) / h     # s'' at t_i+ of piece i
+    right = -6.0 * dp / h ** 2 + (2.0 * vel[:-1] + 4.0 * vel[1:]) / h   # s'' at t_i+1- of piece i
+    scale = np.abs(left).max()
+    np.testing.assert_allclose(right[:-1], left[1:], rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(acc[1:-1], left[1:], rtol=0, atol=1e-9 * scale)
