@@ -170,11 +170,12 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
                 except Exception as exc:  # noqa: B902 - still destroy the node
                     print(f'[ERROR] shutdown_safely failed: {exc!r}', file=sys.stderr)
                     code = code or EXIT_FAILURE
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
         if executor is not None:
+            # before the node's entities go: the EventsExecutor tears its callbacks on them down
+            # here (a remove_node only takes effect at a next spin, which never comes)
             executor.shutdown()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
     return code
 

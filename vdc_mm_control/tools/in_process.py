@@ -80,8 +80,7 @@ def stop_nodes(nodes: Sequence) -> None:
             stop()
 
 
-def destroy_nodes(nodes: Sequence, executor) -> None:
-    """Take the nodes off the executor and destroy them."""
+def destroy_nodes(nodes: Sequence) -> None:
+    """Destroy the nodes, last created first (after their executor was shut down)."""
     for node in reversed(list(nodes)):
-        executor.remove_node(node)
         node.destroy_node()

@@ -166,10 +166,10 @@ def record_run(entries: Sequence[NodeEntry], bag_dir: str, log_dir: str, settle:
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
         recorder.close()
+        executor.shutdown()        # its callbacks torn down before the nodes' entities go
         if single_process:
-            in_process.destroy_nodes(in_nodes, executor)
+            in_process.destroy_nodes(in_nodes)
             in_process.use_startup_sources(None)
-        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     run_wall = None
