@@ -201,12 +201,18 @@ def test_estop_release_holds_and_refuses_trajectories_meanwhile(model):
     assert loop.step(5 * T, 5 * T).mode == Mode.HOLD
 
 
-def test_a_source_restart_starts_over(model):
+def running_loop(model):
+    """Return a loop with five states from t = 10 s on and a trajectory accepted (pending)."""
     loop, log = make_loop(model)
     for k in range(5):
         feed(loop, 10.0 + k * T)
         loop.step(10.0 + k * T, k * T)
     loop.set_trajectory(model.joint_names, *ramp(Q0, np.full(5, 0.1)), stamp=10.0)
+    return loop, log
+
+
+def test_a_source_restart_starts_over(model):
+    loop, log = running_loop(model)
     feed(loop, 0.0, wall=1.0)                               # the simulation restarted
     assert loop.restarts == 1 and loop.pending is None
     res = loop.step(0.0, 1.0)
@@ -216,11 +222,7 @@ def test_a_source_restart_starts_over(model):
 
 def test_a_malformed_state_from_the_past_is_refused_without_a_restart(model):
     """Bad input loses nothing: a refused sample does not restart the loop first."""
-    loop, log = make_loop(model)
-    for k in range(5):
-        feed(loop, 10.0 + k * T)
-        loop.step(10.0 + k * T, k * T)
-    loop.set_trajectory(model.joint_names, *ramp(Q0, np.full(5, 0.1)), stamp=10.0)
+    loop, log = running_loop(model)
     stamps = loop.states.stamp.copy()
     with pytest.raises(MessageError, match='non-finite'):
         feed(loop, 0.0, q=np.where(np.arange(5) == 3, np.nan, Q0), wall=1.0)

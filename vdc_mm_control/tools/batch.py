@@ -168,10 +168,11 @@ def simulate(values: Dict[str, dict], bag_path: Optional[str], settle: float,
                         if hits and not arm.isdisjoint(msg.name) and loop.is_new_state(t):
                             result = control(t)
                     elif topic == '/odom':
+                        stamp, pose = planar_pose(msg)
                         if to_planner:
-                            plan_state['odom'] = np.array(planar_pose(msg)[1])
+                            plan_state['odom'] = np.array(pose)
                         if loop.world is not None:
-                            loop.world.add_odometry(*planar_pose(msg))
+                            loop.world.add_odometry(stamp, pose)
                     elif topic == '/localization/odom' and loop.world is not None:
                         loop.world.add_world_pose(*planar_pose(msg))
             return result

@@ -82,14 +82,16 @@ class StackProcesses:
                 proc.send_signal(DUMP_STACKS_SIGNAL)
                 try:
                     proc.wait(timeout=1.0)
+                    outcome = 'it exited on its own'
                 except subprocess.TimeoutExpired:
                     os.killpg(proc.pid, signal.SIGKILL)
                     proc.wait()
+                    outcome = 'killed'
                 where = (os.path.join(self.log_dir, f'{entry.executable}.log') if self.log_dir
                          else 'its output')
                 print(f'vdc_stack: {entry.executable} did not stop within {timeout:.0f} s of '
-                      f"SIGINT: killed (its threads' stacks are in {where})", file=sys.stderr,
-                      flush=True)
+                      f"SIGINT: {outcome} (its threads' stacks are in {where})",
+                      file=sys.stderr, flush=True)
             codes.append(proc.returncode)
         for f in self._logs:
             f.close()
