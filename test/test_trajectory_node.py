@@ -167,8 +167,13 @@ def test_trajectory_over_dds(ros_node, oracle):
         pubs[0].publish(short)
         probe.spin_for(0.3)
         pubs[1].publish(make_odometry(sec_to_stamp(STAMP), float('inf'), 0.0, 0.0, 0.0, 0.0))
+        probe.spin_for(0.3)
+        unset = make_odometry(sec_to_stamp(STAMP), 0.0, 0.0, 0.0, 0.0, 0.0)
+        unset.pose.pose.orientation.w = 0.0     # an unset quaternion: no yaw, not yaw 0
+        pubs[1].publish(unset)
         diags.clear()
-        assert probe.spin_until(lambda: _rejections(diags) == (2, 1), 10.0), _rejections(diags)
+        assert probe.spin_until(lambda: _rejections(diags) == (2, 2), 10.0), _rejections(diags)
+        assert 'unit quaternion' in _last_odom_rejection(diags)
         assert 'rejected message' in node.output
         assert node.stop() == 0
 
@@ -180,6 +185,14 @@ def _rejections(diags):
                 kv = {v.key: v.value for v in st.values}
                 return int(kv['joint_states rejected']), int(kv['odom rejected'])
     return None
+
+
+def _last_odom_rejection(diags) -> str:
+    for arr in reversed(diags):
+        for st in arr.status:
+            if st.name == 'trajectory_node: inputs':
+                return {v.key: v.value for v in st.values}['odom last rejection']
+    return ''
 
 
 def _set(probe, name, value):
