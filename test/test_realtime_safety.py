@@ -55,8 +55,6 @@ class Recorder:
                                        qos.STATE_SUB)
         probe.node.create_subscription(JointState, '/vdc_controller/tracking_error',
                                        self._on_err, qos.MONITOR)
-        probe.node.create_subscription(JointState, '/vdc_controller/commanded_efforts',
-                                       self._on_used, qos.MONITOR)
         self.estop = probe.publisher(Bool, '/emergency_stop', qos.LATCHED)
 
     def _on_cmd(self, msg):
@@ -70,6 +68,11 @@ class Recorder:
 
     def _on_err(self, msg):
         self.errors.append((time.monotonic(), np.array(msg.position[-3:])))
+
+    def record_used(self):
+        """Record the arm positions the controller acted on (from now on)."""
+        self.probe.node.create_subscription(JointState, '/vdc_controller/commanded_efforts',
+                                            self._on_used, qos.MONITOR)
 
     def _on_used(self, msg):
         self.used.append((time.monotonic(), np.array(msg.position[-3:])))
@@ -172,6 +175,8 @@ def test_real_time_timer_mode_is_safe_at_start_estop_and_sim_restart(ros_node):
         #    controller or this probe up to 3 s late, one of them in about half of the restarts
         #    here, an SPDP announcement period), so the probe's own /joint_states may miss the
         #    first seconds of control. Where it has them, they are held to the same bound.
+        #    (Subscribed only now: the probe's CPU on the 2 cores matters to the loop.)
+        rec.record_used()
         sim = sim_process()
         with sim:
             restarted = time.monotonic()
