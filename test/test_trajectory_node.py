@@ -173,26 +173,23 @@ def test_trajectory_over_dds(ros_node, oracle):
         pubs[1].publish(unset)
         diags.clear()
         assert probe.spin_until(lambda: _rejections(diags) == (2, 2), 10.0), _rejections(diags)
-        assert 'unit quaternion' in _last_odom_rejection(diags)
+        assert 'unit quaternion' in _inputs(diags)['odom last rejection']
         assert 'rejected message' in node.output
         assert node.stop() == 0
 
 
+def _inputs(diags) -> dict:
+    """Key-values of the latest 'trajectory_node: inputs' diagnostics status ({} if none)."""
+    for arr in reversed(diags):
+        for st in arr.status:
+            if st.name == 'trajectory_node: inputs':
+                return {v.key: v.value for v in st.values}
+    return {}
+
+
 def _rejections(diags):
-    for arr in reversed(diags):
-        for st in arr.status:
-            if st.name == 'trajectory_node: inputs':
-                kv = {v.key: v.value for v in st.values}
-                return int(kv['joint_states rejected']), int(kv['odom rejected'])
-    return None
-
-
-def _last_odom_rejection(diags) -> str:
-    for arr in reversed(diags):
-        for st in arr.status:
-            if st.name == 'trajectory_node: inputs':
-                return {v.key: v.value for v in st.values}['odom last rejection']
-    return ''
+    kv = _inputs(diags)
+    return (int(kv['joint_states rejected']), int(kv['odom rejected'])) if kv else None
 
 
 def _set(probe, name, value):
