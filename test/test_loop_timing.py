@@ -251,6 +251,55 @@ def test_a_command_acts_exactly_command_latency_steps_after_its_instant(
             assert list(applied[lo:hi]) == expected, (group, i)
 
 
+# ------------------------------------------------------------------ real-time ticks
+@pytest.mark.parametrize('timing,n_wheels,tick', [
+    (LoopTiming.robot(), 2, 5), (LoopTiming.ideal(0.015), 2, 15), (LoopTiming.robot(), 0, 5),
+    (LoopTiming(GroupTiming(0.004, 0.0, 0.0), GroupTiming(0.006, 0.0, 0.0)), 2, 2),
+    (LoopTiming(GroupTiming(0.004, 0.0, 0.0), GroupTiming(0.015, 0.0, 0.0)), 0, 15)])
+def test_the_real_time_tick_is_the_finest_sample_period_of_the_groups_present(
+        timing, n_wheels, tick):
+    plant = DoubleIntegrator(n=5 if n_wheels else 3, n_wheels=n_wheels)
+    assert make_loop(plant, timing=timing).tick == tick
+
+
+def test_ticks_with_the_newest_command_equal_control_periods_bit_for_bit():
+    # the real-time simulator hands the newest command in at every tick (5 ms here): while it
+    # does not change, the physics and every published sample are those of the lockstep loop
+    config = SensorConfig(position_noise_std=1e-3, velocity_noise_std=2e-3, noise_seed=3)
+    a_plant, b_plant = DoubleIntegrator(), DoubleIntegrator()
+    a = make_loop(a_plant, config=config)
+    b = make_loop(b_plant, config=config)
+    s = a.state()
+    for k in range(60):
+        tau = feedback(s, k, 2)
+        s = a.step(tau)
+        for _ in range(a.substeps // b.tick):
+            t = b.step(tau, b.tick)
+        assert record(s).tobytes() == record(t).tobytes(), k
+    assert a_plant.applied == b_plant.applied and a_plant.history == b_plant.history
+
+
+def test_a_command_handed_in_at_a_tick_acts_its_latency_after_that_tick():
+    # what the drivers do with a command that arrives between two control instants: it goes
+    # out at the next bus cycle and acts command_latency later (not a control period later)
+    timing = LoopTiming(GroupTiming(0.01, 0.004, 0.002), GroupTiming(0.005, 0.002, 0.003))
+    plant = DoubleIntegrator()
+    loop = make_loop(plant, timing=timing)
+    first, second = [1.0] * 5, [2.0] * 5
+    loop.step(first, 5)
+    loop.step(second, 5)          # handed in at step 5
+    arm = [a[2:] for a in plant.applied]
+    wheels = [a[:2] for a in plant.applied]
+    assert arm[:3] == [(0.0,) * 3] * 3 and arm[3:8] == [(1.0,) * 3] * 5
+    assert arm[8:] == [(2.0,) * 3] * 2                     # 5 + 3: the arm's latency
+    assert wheels[:2] == [(0.0,) * 2] * 2 and wheels[2:7] == [(1.0,) * 2] * 5
+    assert wheels[7:] == [(2.0,) * 2] * 3                  # 5 + 2: the wheels' latency
+    for bad in (0, -5, 2.5):
+        with pytest.raises(ValueError):
+            loop.step(second, bad)
+    assert len(plant.applied) == 10
+
+
 def test_command_pipeline_answers_which_efforts_act_during_step_i():
     p = CommandPipeline((2, 1), (3, 0), initial=[9.0, 9.0, 9.0])
     p.submit(0, [1.0, 1.0, 1.0])

@@ -41,8 +41,9 @@ class Probe:
     def __init__(self, node):
         self.n = node
         # the sim publishes one JointState per driver group (wheels, then the arm); ``js`` holds
-        # the merged state, one entry per published instant (both stamped alike with ideal
-        # loop timing)
+        # the merged state, one entry per arm message, with the newest wheel message (both
+        # stamped alike with ideal loop timing; in real time with this robot's timing the wheels
+        # are published at every other arm message, as their drivers do)
         self.groups = []
         self.js = []
         node.node.create_subscription(JointState, '/joint_states', self._on_js, qos.STATE_PUB)
@@ -60,8 +61,9 @@ class Probe:
         if 'arm_joint_1' not in msg.name:
             return
         parts = [msg]
-        if len(self.groups) >= 2 and 'arm_joint_1' not in self.groups[-2].name:
-            parts.insert(0, self.groups[-2])
+        wheels = next((m for m in reversed(self.groups) if 'arm_joint_1' not in m.name), None)
+        if wheels is not None:
+            parts.insert(0, wheels)
         merged = JointState(header=msg.header)
         merged.name = [n for part in parts for n in part.name]
         for field in ('position', 'velocity', 'effort'):
@@ -284,6 +286,37 @@ def test_real_time_mode_times_out_stale_commands(ros_node, executor):
         assert ros_node.spin_until(
             lambda: (p.status('simulation') is not None and 'held by its servos'
                      in p.status('simulation').message), 5.0)
+        assert proc.stop() == 0
+
+
+def test_real_time_steps_and_publishes_at_the_drivers_bus_rates(ros_node):
+    """
+    Real time with this robot's timing: a tick per arm bus cycle (5 ms), as the drivers run.
+
+    Each group's /joint_states once per sample (arm 5 ms, wheels 10 ms, as their drivers
+    publish), /clock once per control period; a command is handed to the physics at the next
+    tick, not at the next control period (test/test_loop_timing.py has the exact timing).
+    """
+    p = Probe(ros_node)
+    with sim(lockstep=False, loop_timing='robot', control_period=0.015) as proc:
+        p.connected(proc)
+        n0 = len(p.groups)
+        assert ros_node.spin_until(lambda: len(p.groups) > n0 + 150, 10.0)
+        stamps = {g: [stamp_to_sec(m.header.stamp) for m in p.groups[n0:]
+                      if (m.name[0] == 'arm_joint_1') == (g == 'arm')] for g in ('arm', 'wheel')}
+        for group, period in (('arm', 0.005), ('wheel', 0.010)):
+            steps = np.round(np.diff(stamps[group]) / period, 6)
+            # best effort QoS may drop one now and then: every step a whole number of periods,
+            # nearly all of them one, no sample twice
+            assert np.all(steps >= 1) and np.all(steps == np.round(steps)), (group, steps)
+            assert np.mean(steps == 1) > 0.9, (group, steps)
+        # /clock (and the ground truth) once per control period, as in lockstep
+        clocks = np.round(np.diff([stamp_to_sec(c.clock) for c in p.clock[-50:]]) / 0.015, 6)
+        assert np.all(clocks >= 1) and np.mean(clocks == 1) > 0.9, clocks
+        assert ros_node.spin_until(
+            lambda: (p.status('simulation') is not None
+                     and any(v.key == 'real_time_tick_s' and float(v.value) == 0.005
+                             for v in p.status('simulation').values)), 5.0)
         assert proc.stop() == 0
 
 

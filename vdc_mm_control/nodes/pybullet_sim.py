@@ -13,7 +13,11 @@ order of ``wheel_joints``/``arm_joints``) and the latched ``/emergency_stop``.
 command topic, apply them for one control period, publish the state at t + period. Without a
 complete pair within ``lockstep_timeout`` wall seconds, the same state is published again with
 the same stamp and time does not advance. ``lockstep: false``: a steady-clock timer steps at real
-time; commands older than ``command_timeout`` give zero effort. docs/simulation.md has details.
+time, one bus cycle per tick (the finest sample period of ``loop_timing``: 5 ms, the arm's bus,
+with this robot's), with the newest command, as the drivers write it at each cycle; each group's
+``/joint_states`` (and ``/odom`` with the wheels') is published when it has a new sample, the
+other topics once per control period; commands older than ``command_timeout`` give zero
+effort. docs/simulation.md has details.
 """
 
 from __future__ import annotations
@@ -115,8 +119,11 @@ class PybulletSim(Node):
             period = min(max(v['lockstep_timeout'] / 4.0, 0.005), 0.25)
             self.timer = self.create_timer(period, self._watchdog, clock=steady)
         else:
-            self.timer = self.create_timer(self.robot.control_period, self._realtime_step,
-                                           clock=steady)
+            self.timer = self.create_timer(self.robot.realtime_tick * self.robot.dt,
+                                           self._realtime_step, clock=steady)
+        # real time: the sample time of each group's /joint_states last published (a group
+        # sampled every other tick is published every other tick, as its driver does)
+        self._published_samples: Dict[str, float] = {}
         self.diagnostics = diag.Diagnostics(self, hardware_id='pybullet')
         self.diagnostics.add_task('simulation', self._diag_sim)
         self.diagnostics.add_task('commands', self._diag_commands)
@@ -169,8 +176,8 @@ class PybulletSim(Node):
             out[self.nw:] = self._cmd['arm']
         return out
 
-    def _advance(self, efforts: np.ndarray) -> None:
-        state = self.robot.step(efforts)
+    def _advance(self, efforts: np.ndarray, steps: Optional[int] = None) -> None:
+        state = self.robot.step(efforts, steps)
         self.steps += 1
         if self.lockstep:
             self._cmd['wheel'] = None
@@ -197,26 +204,53 @@ class PybulletSim(Node):
         # watchdog); an e-stop is torque off
         self.robot.hold_arm(self._cmd['arm'] is None and not self.estop
                             and self.params['on_command_timeout'] == 'hold')
-        self._advance(self._efforts())
+        self._advance(self._efforts(), self.robot.realtime_tick)
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, s: SimState) -> None:
-        for pub, payload in zip(self._state_publishers(), self._messages.build(s)):
-            if pub is None:
+        skip = () if self.lockstep else self._not_due(s)
+        for (topic, pub), payload in zip(self._state_publishers(), self._messages.build(s)):
+            if pub is None or topic in skip:
                 continue
             for msg in payload if isinstance(payload, list) else (payload,):
                 pub.publish(msg)
         self._last_pub_wall = time.monotonic()
 
     def _state_publishers(self):
-        """Return the publishers in the order of ``StateMessages.topics`` (None: not published)."""
+        """
+        Return (entry, publisher) in the order of ``StateMessages.topics`` (None: not published).
+
+        Entries are the topic names, a group's /joint_states as ``/joint_states:<group>``.
+        """
         if self._pub_order is None:
             by_topic = {'/clock': self.pub_clock, '/localization/odom': self.pub_world,
                         '/odom': self.pub_odom, '/ground_truth/odom': self.pub_truth,
                         '/ground_truth/end_effector': self.pub_ee,
                         '/joint_states': self.pub_joints}
-            self._pub_order = by_topic
-        return [self._pub_order[t] for t in self._messages.topics]
+            groups = iter(g for g, _, _ in self._messages.groups)
+            self._pub_order = [(f'{t}:{next(groups)}' if t == '/joint_states' else t,
+                                by_topic[t]) for t in self._messages.topics]
+        return self._pub_order
+
+    def _not_due(self, s: SimState) -> set:
+        """
+        Return the entries (as :meth:`_state_publishers` names them) not to publish this tick.
+
+        In real time: the /joint_states of a group whose sample was published already, and
+        /odom with the wheels' (the drivers publish each sample once); /clock and the ground
+        truth only at the control instants, as in lockstep (every node on sim time takes each
+        /clock: at every 5 ms tick that was a third more CPU for the stack on 2 cores).
+        """
+        loop = self.robot.loop
+        skip = (set() if loop.physics_steps % loop.substeps == 0 else
+                {'/clock', '/ground_truth/odom', '/ground_truth/end_effector'})
+        for g, t in s.sample_times.items():
+            if self._published_samples.get(g) == t:
+                skip.add(f'/joint_states:{g}')
+                if g == 'wheel':
+                    skip.add('/odom')
+            self._published_samples[g] = t
+        return skip
 
     # ------------------------------------------------------------------ diagnostics
     def _diag_sim(self):
@@ -240,13 +274,17 @@ class PybulletSim(Node):
                                                   else 'without current') + ')')
         ages = {f'{g} sample age [s]': t - ts
                 for g, ts in self.robot.state().sample_times.items()}
-        values = {'sim_time': t, 'control_steps': self.steps, 'loop_timing':
+        periods = int(round(t / self.robot.control_period))   # = steps in lockstep
+        values = {'sim_time': t, 'control_steps': periods, 'loop_timing':
                   self.params['loop_timing'], **ages,
-                  'control_steps_per_s': self.steps / wall, 'real_time_factor': t / wall,
+                  'control_steps_per_s': periods / wall, 'real_time_factor': t / wall,
                   'lockstep': self.lockstep, 'republished_states': self.republished,
                   'extra_commands': self.extra_commands, 'stale_steps': self.stale_steps,
                   'arm held by its servos': self.robot.holding,
                   'emergency_stop': self.estop}
+        if not self.lockstep:
+            values['real_time_tick_s'] = self.robot.realtime_tick * self.robot.dt
+            values['ticks'] = self.steps
         others = self.count_publishers('/joint_states') - 1
         values['other /joint_states publishers'] = others
         if others > 0:

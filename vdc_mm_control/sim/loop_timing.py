@@ -543,9 +543,12 @@ class TimedLoop:
     ``names``: the joints, ``n_wheels`` (0 or 2) wheels first. ``control_period`` [s] and the
     ``timing`` must be whole numbers of physics steps (ConfigurationError naming the parameter
     otherwise). :meth:`state` is the state published at the current control instant;
-    :meth:`step` takes the command pair computed from it, runs one control period and returns
-    the next state. ``odometry``: the DiffDrive (or (wheel_radius, track, wheel_signs)), needed
-    with two wheels.
+    :meth:`step` takes the command pair computed from it, runs one control period (or
+    :attr:`tick` steps, the real-time simulator's) and returns the next state. ``odometry``: the
+    DiffDrive (or (wheel_radius, track, wheel_signs)), needed with two wheels. :attr:`tick`
+    [steps]: the greatest common divisor of the groups' sample periods, the finest bus or link
+    cycle (5 ms with this robot's timing: the arm's bus cycle; the control period with
+    :meth:`LoopTiming.ideal`).
     ``localization`` (optional): a world pose source
     (:class:`~vdc_mm_control.sim.localization.LocalizationSource`) sampled on the physics grid;
     the samples it delivers by a publish instant are in :attr:`LoopState.localization`.
@@ -569,6 +572,8 @@ class TimedLoop:
         self.control_period = self.substeps * dt
         self.timing = LoopTiming.robot() if timing is None else timing
         self.steps = self.timing.steps(dt)
+        present = [g for g, size in zip(GROUPS, (nw, n - nw)) if size]
+        self.tick = math.gcd(*(self.steps[g].sample_period for g in present))
         effort0 = [0.0] * n if initial_efforts is None else [float(x) for x in initial_efforts]
         if len(effort0) != n:
             raise ValueError(f'initial_efforts: expected {n} values, got {len(effort0)}')
@@ -598,21 +603,28 @@ class TimedLoop:
         """Return the state published at the current control instant."""
         return self._state
 
-    def step(self, efforts: Sequence[float]) -> LoopState:
+    def step(self, efforts: Sequence[float], steps: Optional[int] = None) -> LoopState:
         """
         Take the command pair [N·m] (wheels then arm) for the current state; run one period.
 
-        Non-finite or wrong-length efforts raise ValueError and nothing is applied.
+        ``steps``: run that many physics steps instead of one control period (the real-time
+        simulator runs :attr:`tick` steps with the newest command, as the drivers send it at
+        each bus cycle; the command acts from its group's command latency after the current
+        instant, as any command). Non-finite or wrong-length efforts, or ``steps`` < 1, raise
+        ValueError and nothing is applied.
         """
         tau = [float(x) for x in efforts]
         if len(tau) != self.n or not all(math.isfinite(x) for x in tau):
             raise ValueError(f'expected {self.n} finite efforts, got {efforts!r}')
+        count = self.substeps if steps is None else int(steps)
+        if count < 1 or (steps is not None and count != steps):
+            raise ValueError(f'steps must be a whole number >= 1, got {steps!r}')
         physics, commands, sensors_ = self.physics, self.commands, self.sensors
         commands.submit(self._step, tau)
         i = self._step
         applied = self._applied
         ticks, nw = sensors_.needs_ticks, self.n_wheels
-        for _ in range(self.substeps):
+        for _ in range(count):
             applied = physics.physics_step(commands.acting(i))
             i += 1
             due = sensors_.due(i)

@@ -440,13 +440,14 @@ class PybulletRobot:
         """Return efforts clamped to the effort limits (no counting)."""
         return np.clip(np.asarray(efforts, dtype=float), -self.effort_limits, self.effort_limits)
 
-    def step(self, efforts: Sequence[float]) -> SimState:
+    def step(self, efforts: Sequence[float], steps: Optional[int] = None) -> SimState:
         """
         Take the command [N·m] (wheels then arm) for the current state; run one control period.
 
-        The command is clamped to the effort limits (counted per joint) and acts from its
-        group's command latency on (``loop_timing``). Non-finite or wrong-length efforts raise
-        ValueError and nothing is applied.
+        The command is clamped to the effort limits (counted per joint and call) and acts from
+        its group's command latency on (``loop_timing``). ``steps``: that many physics steps
+        instead (the real-time tick, :attr:`realtime_tick`). Non-finite or wrong-length efforts
+        raise ValueError and nothing is applied.
         """
         tau = [float(x) for x in efforts]
         n = len(self.idx)
@@ -456,7 +457,12 @@ class PybulletRobot:
         for i in range(n):
             if forces[i] != tau[i]:
                 self.clamp_counts[i] += 1
-        return self.loop.step(forces)
+        return self.loop.step(forces, steps)
+
+    @property
+    def realtime_tick(self) -> int:
+        """Return the real-time granularity [physics steps]: the finest bus or link cycle."""
+        return self.loop.tick
 
     def hold_arm(self, engaged: bool) -> None:
         """
