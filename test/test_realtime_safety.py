@@ -117,11 +117,12 @@ class TrackingLoss:
     """
     The "then it tracks" checks (arm error < TRACKED rad), reported at the end of the test.
 
-    Known open defect (docs/results.md, "Real time, controller on its timer"; issue 8): in
-    about 1 run in 20 alone, more often within the full suite, the arm loses its tracking in a
-    7-8 Hz limit cycle (less than one control period of delay margin at rest). Such a run ends
-    as an expected failure with its figures, after every other check of the test has passed;
-    the safety checks (commands at the limit, swing, zero effort) stay hard assertions.
+    Known open defect (docs/results.md, "The arm's limit cycle in real time"; issue 8): in
+    about 1 run in 15 here the arm loses its tracking in a 5-8 Hz limit cycle of joints 2 and
+    3 (with the friction estimates at their bound the shipped gains are at the edge of
+    stability at the robot's own arm latency, 12 ms). Such a run ends as an expected failure
+    with its figures, after every other check of the test has passed; the safety checks
+    (commands at the limit, swing, zero effort) stay hard assertions.
     """
 
     def __init__(self) -> None:
@@ -179,6 +180,7 @@ def test_real_time_timer_mode_is_safe_at_start_estop_and_sim_restart(ros_node):
             # 3. the simulator is killed: zero effort within input_timeout (0.1 s) + a watchdog
             #    period; started again: held, re-planned, tracked
             n = len(rec.commands)
+            logged = len(ctrl.output)               # what the controller says from here on
             sim.proc.send_signal(signal.SIGINT)     # keep spinning: arrival times stay true
             assert ros_node.spin_until(lambda: len(rec.commands) > n
                                        and not np.any(rec.commands[-1][1])
@@ -189,7 +191,7 @@ def test_real_time_timer_mode_is_safe_at_start_estop_and_sim_restart(ros_node):
             # (its watchdog acts one 10 ms period early; its own timer, on this loaded 2-core
             # VM, fired late once in ~80 runs: 0.100 s, allowed up to one period more);
             # seen from here, plus two deliveries (up to ~20 ms each)
-            said = [ln for ln in ctrl.output.splitlines() if 'zero effort' in ln]
+            said = [ln for ln in ctrl.output[logged:].splitlines() if 'zero effort' in ln]
             ages = [float(a) for a in re.findall(r'for (\d+\.\d+) s ', ' '.join(said))]
             measured.append(('zero effort after the last state [s]', zero_at - last_state, ages))
             assert ages and max(ages) < 0.1 + 0.01, said
