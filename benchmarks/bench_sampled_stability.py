@@ -11,7 +11,10 @@ out; at rest the plant's stiction, which would only help, is left out), the exac
 controller, adaptation off, no torque limits, no quantisation. The wheel velocities are those of
 the shipped wheel velocity observer (``wheel_velocity_bandwidth`` 15 rad/s, the nominal = exact
 model), except in the row that uses the drivers' velocities.
-Prints the worst posture per row and, for the seed gains, the per-joint numbers behind it.
+Prints the worst posture per row and, for the seed gains, the per-joint numbers behind it; then
+the arm's delay margin: the shipped VDC gains with this robot's timing but a longer arm command
+latency (what a command that waits for a later bus cycle or tick sees), the Coulomb estimates
+at nominal and at their adaptation bound (1.5 times), for three ``friction_eps``.
 Run: ``.venv/bin/python benchmarks/bench_sampled_stability.py``.
 """
 
@@ -79,6 +82,48 @@ def delays_of(model: RobotModel, timing) -> LoopDelays:
                                 steps['wheel'], steps['arm'])
 
 
+#: Arm command latencies of the delay-margin table [s] (the robot's sample-to-actuation
+#: latency is 5-15 ms, docs/loop_timing.md).
+ARM_LATENCIES = (0.002, 0.007, 0.012, 0.017, 0.022)
+#: friction_eps [rad/s] and f_c scale of the delay-margin table.
+MARGIN_EPS = (0.3, 0.45, 0.6)
+COULOMB_SCALES = (1.0, 1.5)
+
+
+def delay_margin(model: RobotModel, observer) -> None:
+    """Print the arm delay-margin table (radius per period, worst posture and slide)."""
+    from dataclasses import replace
+    from vdc_mm_control.core.vdc import VdcController
+    base = ControllerConfig(adaptation_enabled=False).vdc_gains()
+    robot = LoopTiming.robot()
+    print('\nArm delay margin: shipped VDC gains, adaptation off, the robot timing with the arm '
+          'command latency below, radius per period (worst of the postures, sliding and at '
+          'rest; > 1 unstable)')
+    print('| friction_eps [rad/s] | f_c | ' + ' | '.join(
+        f'{lat * 1e3:.0f} ms' for lat in ARM_LATENCIES) + ' |')
+    print('|---|---|' + '---|' * len(ARM_LATENCIES))
+    for eps in MARGIN_EPS:
+        for scale in COULOMB_SCALES:
+            ctrl = VdcController(model, gains=replace(base, friction_eps=eps),
+                                 adaptation_enabled=False)
+            theta = ctrl.parameter_vector
+            for i, label in enumerate(ctrl.parameter_labels):
+                if label.endswith('/f_c'):
+                    theta[i] *= scale
+            ctrl.set_parameter_vector(theta)
+            cells = []
+            for lat in ARM_LATENCIES:
+                timing = LoopTiming(wheel=robot.wheel, arm=GroupTiming(
+                    robot.arm.sample_period, robot.arm.state_latency, lat))
+                worst = max((analyse(model, ctrl.update, delays_of(model, timing),
+                                     [0.0] * model.n_wheels + list(p), slide=v,
+                                     observer=observer)
+                             for p in POSTURES for v in SLIDES), key=lambda r: r.radius)
+                cells.append(f'{worst.radius:.3f}' + ('' if worst.stable else
+                                                      f' ({worst.frequency:.1f} Hz)'))
+            print(f'| {eps:g} | x{scale:g} | ' + ' | '.join(cells) + ' |')
+
+
 def main() -> None:
     """Print the tables."""
     model = RobotModel.from_urdf(default_urdf(), actuators='auto')
@@ -120,6 +165,7 @@ def main() -> None:
         for j, name in enumerate(names):
             print(f'| {label} | {name} | {m_eff[j]:.4f} | {k_eff[j]:.3f} | '
                   f'{k_eff[j] * t / m_eff[j]:.2f} | {lam[j] * t:.3f} |')
+    delay_margin(model, shipped)
 
 
 if __name__ == '__main__':
