@@ -106,11 +106,7 @@ def delay_margin(model: RobotModel, observer) -> None:
         for scale in COULOMB_SCALES:
             ctrl = VdcController(model, gains=replace(base, friction_eps=eps),
                                  adaptation_enabled=False)
-            theta = ctrl.parameter_vector
-            for i, label in enumerate(ctrl.parameter_labels):
-                if label.endswith('/f_c'):
-                    theta[i] *= scale
-            ctrl.set_parameter_vector(theta)
+            ctrl.scale_estimates('/f_c', scale)
             cells = []
             for lat in ARM_LATENCIES:
                 timing = LoopTiming(wheel=robot.wheel, arm=GroupTiming(

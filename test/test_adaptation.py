@@ -224,3 +224,18 @@ def test_set_parameter_vector_refuses_a_wrong_length_a_scalar_or_nan():
         assert np.array_equal(vdc.parameter_vector, before)   # nothing changed
     vdc.set_parameter_vector(vdc.upper + 1.0)                 # clipped into the bounds
     assert np.array_equal(vdc.parameter_vector, vdc.upper)
+
+
+def test_scaling_estimates_by_label_moves_only_those_and_stays_in_the_bounds():
+    model = RobotModel.from_urdf(URDF, actuators='auto')
+    vdc = VdcController(model, bounds=0.5)
+    before = vdc.parameter_vector
+    fc = np.array([label.endswith('/f_c') for label in vdc.parameter_labels])
+    assert fc.sum() == model.n_joints and np.all(before[fc] > 0)
+    vdc.scale_estimates('/f_c', 1.2)
+    after = vdc.parameter_vector
+    assert np.allclose(after[fc], 1.2 * before[fc], rtol=1e-12)
+    assert np.array_equal(after[~fc], before[~fc])
+    vdc.scale_estimates('/f_c', 10.0)              # far past the bound: clipped onto it
+    assert np.array_equal(vdc.parameter_vector[fc], vdc.upper[fc])
+    assert np.array_equal(vdc.parameter_vector[~fc], before[~fc])

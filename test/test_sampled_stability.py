@@ -245,11 +245,7 @@ def test_the_coulomb_column_is_stable_at_rest_with_the_robots_latencies():
     def worst(eps, coulomb_scale=1.0):
         ctrl = VdcController(model, gains=replace(DEFAULT_GAINS, friction_eps=eps),
                              adaptation_enabled=False)
-        theta = ctrl.parameter_vector
-        for i, label in enumerate(ctrl.parameter_labels):
-            if label.endswith('/f_c'):
-                theta[i] *= coulomb_scale
-        ctrl.set_parameter_vector(theta)
+        ctrl.scale_estimates('/f_c', coulomb_scale)
         return max((analyse(model, ctrl.update, delays, q, slide=0.0) for q in postures),
                    key=lambda r: r.radius)
 

@@ -269,6 +269,20 @@ class VdcController:
         self._theta = th
         self._th = th.tolist()
 
+    def scale_estimates(self, label_suffix: str, factor: float) -> None:
+        """
+        Multiply the estimates whose label ends with ``label_suffix`` by ``factor`` (clipped).
+
+        E.g. ``('/f_c', 1.5)``: the arm actuators' Coulomb estimates at their upper adaptation
+        bound (parameter_bounds 0.5), where the adaptation drives them against the plant's
+        load-dependent friction; for analyses of the loop at such estimates.
+        """
+        theta = self.parameter_vector
+        for i, label in enumerate(self.labels):
+            if label.endswith(label_suffix):
+                theta[i] *= factor
+        self.set_parameter_vector(theta)
+
     # ------------------------------------------------------------------ public API
     def inverse_dynamics(self, q: Sequence[float], qd: Sequence[float],
                          qdd: Sequence[float]) -> np.ndarray:

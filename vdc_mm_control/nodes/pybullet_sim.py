@@ -239,7 +239,7 @@ class PybulletSim(Node):
         In real time: the /joint_states of a group whose sample was published already, and
         /odom with the wheels' (the drivers publish each sample once); /clock and the ground
         truth only at the control instants, as in lockstep (every node on sim time takes each
-        /clock: at every 5 ms tick that was a third more CPU for the stack on 2 cores).
+        /clock: at every 5 ms tick that cost the stack a further tenth of a core).
         """
         loop = self.robot.loop
         skip = (set() if loop.physics_steps % loop.substeps == 0 else
