@@ -52,6 +52,13 @@ vdc_controller:
     # gains the gain set and the parameters below leave unset (all of them with gain_set
     # default, none with seed)
     bandwidth: 10.0
+    # width eps [rad/s] of VDC's smoothed Coulomb column tanh(qd_r / eps), and of the wheel
+    # velocity observer's friction; wider buys the arm delay margin (its slope f_c lambda /
+    # eps is a position gain at rest) at the cost of friction compensation below ~eps: with
+    # f_c at its bound 0.3 is at the edge with a 12 ms arm command latency, 0.45 to 17 ms,
+    # 0.6 to 20 ms, with 3.05 / 3.30 mm instead of 2.77 mm on the bench_tracking case
+    # (docs/results.md, the arm delay-margin table)
+    friction_eps: 0.3
     # Lambda per joint [1/s] (the seed's K_p), one per joint; [] = from gain_set
     lambda: []
     # K of every arm/wheel body: 1 or 6 values; [] = from gain_set

@@ -353,6 +353,29 @@ def test_live_settings_reach_the_world_correction_and_the_wheel_observer():
     assert loop.states.velocity[0] == 0.7                 # 40 ms > the new gap: started over
 
 
+def test_friction_eps_reaches_the_vdc_column_and_the_wheel_observer():
+    from vdc_mm_control.control.factory import build_loop
+    from vdc_mm_control.core.gains import VdcGains
+    from vdc_mm_control.params.resolver import resolve
+    values = resolve('vdc_controller')
+    assert values['friction_eps'] == VdcGains().friction_eps     # the spec's default
+    for eps in (values['friction_eps'], 0.6):
+        loop = build_loop(dict(values, friction_eps=eps)).loop
+        assert loop.controller.gains.friction_eps == eps
+        assert loop.wheel_observer.friction_eps == eps
+    seed = build_loop(dict(values, gain_set='seed', friction_eps=0.45)).loop
+    assert seed.controller.gains.friction_eps == 0.45
+    # the column itself: at qd_r = eps (qd = 0) the adaptation's Coulomb entry is
+    # tanh(qd_r / eps) (qd_r - qd) = tanh(1) eps
+    for eps in (0.3, 0.6):
+        ctrl = build_loop(dict(values, friction_eps=eps)).loop.controller
+        q = np.array([0.0, 0.0, 0.0, 0.4, 1.2])
+        qd_r = np.array([0.0, 0.0, 0.0, eps, 0.0])
+        _, s, _ = ctrl.compute(q, np.zeros(5), qd_r, np.zeros(5))
+        k = [i for i, lab in enumerate(ctrl.parameter_labels) if lab == 'actuator/arm_joint_2/f_c']
+        assert s[k[0]] == pytest.approx(math.tanh(1.0) * eps, rel=1e-12)
+
+
 def test_a_trajectory_planned_from_an_old_state_starts_from_its_first_point(model):
     """Planned at t = 0.5 s, runnable only at 3 s (no states before): not 2.5 s into it."""
     rate = np.array([0.0, 0.0, 0.0, 0.1, 0.0])

@@ -118,7 +118,7 @@ class TrackingLoss:
     The "then it tracks" checks (arm error < TRACKED rad), reported at the end of the test.
 
     Known open defect (docs/results.md, "The arm's limit cycle in real time"; issue 8): in
-    about 1 run in 15 here the arm loses its tracking in a 5-8 Hz limit cycle of joints 2 and
+    about 1 run in 8 here the arm loses its tracking in a 5-8 Hz limit cycle of joints 2 and
     3 (with the friction estimates at their bound the shipped gains are at the edge of
     stability at the robot's own arm latency, 12 ms). Such a run ends as an expected failure
     with its figures, after every other check of the test has passed; the safety checks

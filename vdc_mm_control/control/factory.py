@@ -20,7 +20,6 @@ from vdc_mm_control.control.reference import BlendSettings
 from vdc_mm_control.control.wheel_velocity import WheelVelocityObserver
 from vdc_mm_control.control.world_correction import WorldCorrectionSettings
 from vdc_mm_control.core.controllers import build_controller, ControllerConfig
-from vdc_mm_control.core.gains import VdcGains
 from vdc_mm_control.core.model import RobotModel
 from vdc_mm_control.core.urdf import description_source, is_urdf_text, locked_joint_map
 from vdc_mm_control.errors import GainError, ModelError, ParameterError, StartupError
@@ -118,7 +117,8 @@ def wheel_observer(values: dict, nominal: RobotModel) -> Optional[WheelVelocityO
 
     Its W is the wheel block of the inverse of the nominal model's joint-space mass matrix with
     the armature, M = S^T M_rb S + diag(J_m), at the arm posture q = 0 clipped to the limits;
-    its friction is the nominal actuators' viscous and Coulomb columns, with VDC's tanh width;
+    its friction is the nominal actuators' viscous and Coulomb columns, with VDC's tanh width
+    (``friction_eps``);
     a sample further than the wheels' velocity limits allow re-initialises it.
     """
     bandwidth = values['wheel_velocity_bandwidth']
@@ -132,7 +132,7 @@ def wheel_observer(values: dict, nominal: RobotModel) -> Optional[WheelVelocityO
     mass = mass + np.diag(theta[:, 0])
     return WheelVelocityObserver(np.linalg.inv(mass)[:nw, :nw], bandwidth,
                                  values['input_timeout'], theta[:nw, 1], theta[:nw, 2],
-                                 VdcGains.friction_eps, nominal.velocity_limits[:nw])
+                                 values['friction_eps'], nominal.velocity_limits[:nw])
 
 
 def effort_limits(values: dict, model: RobotModel) -> np.ndarray:
@@ -151,6 +151,7 @@ def controller_config(values: dict, model: RobotModel) -> ControllerConfig:
         adaptation_rate=values['adaptation_rate'],
         actuator_adaptation_rate=values['actuator_adaptation_rate'],
         adaptation_enabled=values['adaptation_enabled'], bandwidth=values['bandwidth'],
+        friction_eps=values['friction_eps'],
         parameter_bounds=values['parameter_bounds'], max_payload=values['max_payload'],
         pd_kp=values['pd_kp'], pd_kd=values['pd_kd'],
         pd_gravity_compensation=values['pd_gravity_compensation'],

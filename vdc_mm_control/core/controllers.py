@@ -30,7 +30,8 @@ class ControllerConfig:
     half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]);
     ``max_payload`` [kg] widens the bounds of the tool body for an unknown payload up to that
     mass at the tool frame (see :func:`vdc_mm_control.core.adaptation.payload_bounds`).
-    ``bandwidth`` (None: the gain set's) is beta of the model-scaled VDC gains.
+    ``bandwidth`` (None: the gain set's) is beta of the model-scaled VDC gains,
+    ``friction_eps`` (None: the gain set's) the width of VDC's smoothed Coulomb column [rad/s].
     """
 
     controller_type: str = 'vdc'
@@ -43,6 +44,7 @@ class ControllerConfig:
     actuator_adaptation_rate: Sequence[float] = ()
     adaptation_enabled: bool = True
     bandwidth: Optional[float] = None
+    friction_eps: Optional[float] = None
     parameter_bounds: float = 0.5
     max_payload: float = 0.0
     pd_kp: Sequence[float] = ()
@@ -67,6 +69,8 @@ class ControllerConfig:
                 changes[attr] = value[0] if len(value) == 1 else tuple(value)
         if self.bandwidth is not None:
             changes['bandwidth'] = float(self.bandwidth)
+        if self.friction_eps is not None:
+            changes['friction_eps'] = float(self.friction_eps)
         return replace(base, **changes)
 
 

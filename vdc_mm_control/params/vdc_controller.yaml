@@ -108,6 +108,18 @@ vdc_controller:
       gain_set default, none with seed)"
     validation:
       bounds<>: [0.1, 200.0]
+  friction_eps:
+    type: double
+    default_value: 0.3
+    read_only: true
+    description: "width eps [rad/s] of VDC's smoothed Coulomb column tanh(qd_r / eps), and of
+      the wheel velocity observer's friction; wider buys the arm delay margin (its slope
+      f_c lambda / eps is a position gain at rest) at the cost of friction compensation below
+      ~eps: with f_c at its bound 0.3 is at the edge with a 12 ms arm command latency, 0.45 to
+      17 ms, 0.6 to 20 ms, with 3.05 / 3.30 mm instead of 2.77 mm on the bench_tracking case
+      (docs/results.md, the arm delay-margin table)"
+    validation:
+      bounds<>: [0.001, 10.0]
   lambda:
     type: double_array
     default_value: []
