@@ -301,8 +301,7 @@ def test_corrupted_link_and_replug(ros_node, emu):
         # A CRC-valid frame with absurd counts (a firmware glitch): rejected, never integrated.
         # On a clean line: with the faults on, a truncated frame or line noise before it can
         # take the forged frame down with it (one CRC error more, nothing left to reject).
-        emu.set_faults(corrupt_rate=0.0, rx_corrupt_rate=0.0, garbage_rate=0.0, drop_rate=0.0,
-                       truncate_rate=0.0)
+        emu.clear_faults()
         b.drive(0.3, law)
         emu.inject(emu.forged_telemetry(1_000_000))
         b.drive(2.0, law)

@@ -164,8 +164,8 @@ def test_faults_are_seen_by_the_host(emu, host):
     assert s['crc_errors'] + s['cobs_errors'] > 0 and s['garbage_bytes'] > 0
     assert s['frames_lost'] > 0
     assert emu.snapshot()['rx_errors'] > 0
-    emu.set_faults(corrupt_rate=0.0, rx_corrupt_rate=0.0, garbage_rate=0.0, truncate_rate=0.0,
-                   drop_rate=0.0, mute=True)
+    emu.clear_faults()
+    emu.set_faults(mute=True)
     time.sleep(0.3)  # frames queued before the mute (at most two) are delivered
     n = len(host.of(p.Telemetry))
     time.sleep(0.3)

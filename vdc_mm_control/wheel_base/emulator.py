@@ -143,6 +143,11 @@ class WheelBaseEmulator:
         with self._lock:
             self._faults = replace(self._faults, **changes)
 
+    def clear_faults(self) -> None:
+        """Return to a clean link: every fault setting back to its LinkFaults default."""
+        with self._lock:
+            self._faults = LinkFaults()
+
     @property
     def faults(self) -> LinkFaults:
         """Return the current fault settings."""
