@@ -77,8 +77,9 @@ vdc_controller:
     # relative half-width of the estimate bounds: the estimates stay within nominal x [0.5,
     # 1.5] at 0.5
     parameter_bounds: 0.5
-    # unknown payload at ee_frame that the adaptation bounds allow [kg]; 1.0 = the arm's
-    # rated payload
+    # unknown payload at ee_frame that the adaptation allows [kg]: the tool body's estimates
+    # stay in the set of bodies a point mass up to this makes (its inertia grows only with
+    # its mass, docs/vdc_core.md, "Unknown payload"); 1.0 = the arm's rated payload
     max_payload: 1.0
     # pd: stiffness [N m/rad], 1 value or one per joint; [] = w^2 M_ii (w = 20 rad/s, nominal
     # inertia)

@@ -117,12 +117,13 @@ class TrackingLoss:
     """
     The "then it tracks" checks (arm error < TRACKED rad), reported at the end of the test.
 
-    Known open defect (docs/results.md, "The arm's limit cycle in real time"; issue 8): in
-    about 1 run in 8 here the arm loses its tracking in a 5-8 Hz limit cycle of joints 2 and
-    3 (with the friction estimates at their bound the shipped gains are at the edge of
-    stability at the robot's own arm latency, 12 ms). Such a run ends as an expected failure
-    with its figures, after every other check of the test has passed; the safety checks
-    (commands at the limit, swing, zero effort) stay hard assertions.
+    Known open defect (docs/results.md, "The arm's limit cycle: the estimates, not the
+    margin"; issue 8): alone on the 2-core VM the arm tracked in 33 runs of 34 since the tool
+    body's estimates are kept in the payload set (3 of 25 lost it before, in a 5-8 Hz limit
+    cycle of joints 2 and 3); with both cores saturated by other work, 4 of 24 lost it (the
+    controller's steps up to 70 ms apart: the arm's delay margin). Such a run ends as an
+    expected failure with its figures, after every other check of the test has passed; the
+    safety checks (commands at the limit, swing, zero effort) stay hard assertions.
     """
 
     def __init__(self) -> None:

@@ -1,7 +1,7 @@
 """Parameter bounds and Zhu's projection adaptation, discretised (vdc_math.md section 5)."""
 
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 import pinocchio as pin
@@ -100,20 +100,84 @@ def projection_step(theta: np.ndarray, s: np.ndarray, rate: np.ndarray, dt: floa
     return np.clip(theta + dt * rate * kappa * s, lo, hi)
 
 
-def payload_bounds(model: RobotModel, nominal: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                   max_payload: float, factor: float,
-                   samples: int = 21) -> Tuple[np.ndarray, np.ndarray]:
+class PayloadSet:
     """
-    Widen (lo, hi) so that the tool body may carry an unknown payload of up to ``max_payload``.
+    The tool body's parameters a payload of up to ``max_payload`` can give: a union of boxes.
 
-    The payload is a point mass mu in [0, max_payload] kg at the model's tool frame (``ee_frame``).
-    The body carrying the tool, with the payload lumped in (composite mass, COM and inertia about
-    the composite COM), has the parameters theta13(mu); the bounds become the union of the
-    original box and of theta13(mu) +- the usual relative half-width, over mu. The bounds then
-    contain the truth (the condition of the stability proof) for any payload up to the limit.
+    The payload is a point mass mu in [0, max_payload] kg at the model's tool frame
+    (``ee_frame``). The tool body with the payload lumped in (composite mass, COM and inertia)
+    has the parameters theta13(mu); at each of ``samples`` masses mu_k the box B_k is the body's
+    own box (:func:`model_bounds`) carried along, [lo_0, hi_0] + theta13(mu_k) - theta13(0),
+    widened to theta13(mu_k) +- factor |theta13(mu_k)|, with the sign constraints (m, m c_i^2,
+    I_ii >= 0). Every B_k contains the truth with a payload mu_k and the usual model error.
+
+    Why a union and not the one box around all of them (what the bounds were before): that box
+    lets each parameter go to its own extreme, e.g. the tool body's second moments to those of
+    a full payload while its mass stays at the nominal, an arm 3-4 times as heavy to accelerate
+    as any payload makes it, which no gravity torque contradicts. Where the excitation is poor
+    (the arm moving slowly, in its stiction) the estimates drifted there in a few seconds in real
+    time, and their extra velocity feedback (lambda M-hat) then ran the arm into a 5-7 Hz limit
+    cycle (docs/results.md, "The arm's limit cycle: the estimates, not the margin").
+
+    :meth:`project` maps the tool body's 13 estimates into the nearest box (in the adaptation's
+    metric, sum (theta - x)^2 / rho); the union is not convex, but neighbouring boxes overlap
+    (each is at least the body's own box wide), so it is connected and the truth stays inside.
+    """
+
+    def __init__(self, start: int, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Hold the boxes (``lower``, ``upper``: samples x 13) of the body at ``start``."""
+        self.start = int(start)
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self._hint = 0             # the box that held the last estimate (checked first)
+
+    @property
+    def hull(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the smallest box (lo, hi) around every box (13 values each)."""
+        return self.lower.min(axis=0), self.upper.max(axis=0)
+
+    def widen(self, lo: np.ndarray, hi: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Return copies of the flat bounds (lo, hi) widened to the hull at this body."""
+        lo, hi = lo.copy(), hi.copy()
+        sl = slice(self.start, self.start + 13)
+        h_lo, h_hi = self.hull
+        lo[sl] = np.minimum(lo[sl], h_lo)
+        hi[sl] = np.maximum(hi[sl], h_hi)
+        return lo, hi
+
+    def contains(self, theta13: np.ndarray) -> bool:
+        """Return whether the body's parameters lie in one of the boxes."""
+        k = self._hint
+        if (theta13 >= self.lower[k]).all() and (theta13 <= self.upper[k]).all():
+            return True
+        inside = np.flatnonzero(np.all((theta13 >= self.lower) & (theta13 <= self.upper), axis=1))
+        if inside.size:
+            self._hint = int(inside[0])
+        return bool(inside.size)
+
+    def project(self, theta13: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """
+        Return the body's parameters moved into the nearest box (unchanged when inside one).
+
+        ``weight``: per parameter, 1 / rho (the adaptation's metric); nearest = the smallest
+        sum weight (theta - clip(theta, lo_k, hi_k))^2 over the boxes k.
+        """
+        clipped = np.clip(theta13, self.lower, self.upper)
+        cost = ((clipped - theta13) ** 2 * weight).sum(axis=1)
+        self._hint = int(np.argmin(cost))
+        return clipped[self._hint]
+
+
+def payload_set(model: RobotModel, nominal: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                max_payload: float, factor: float, samples: int = 21) -> Optional[PayloadSet]:
+    """
+    Return the tool body's :class:`PayloadSet` for a payload up to ``max_payload`` [kg].
+
+    None when ``max_payload`` <= 0. ``lo``, ``hi``: the model's bounds (:func:`model_bounds`);
+    ``factor``: their relative half-width. GainError without a tool frame on an arm body.
     """
     if max_payload <= 0.0:
-        return lo, hi
+        return None
     if model.ee_frame_id is None:
         raise GainError('max_payload needs a tool frame (ee_frame) in the model')
     pm = model.pin_model
@@ -122,17 +186,33 @@ def payload_bounds(model: RobotModel, nominal: np.ndarray, lo: np.ndarray, hi: n
     if frame.parentJoint not in ids:
         raise GainError(f'the tool frame {model.ee_frame!r} is not on an actuated arm body')
     k = ids.index(frame.parentJoint)
-    i = k + (1 if model.is_mobile else 0)
+    start = 13 * (k + (1 if model.is_mobile else 0))
+    sl = slice(start, start + 13)
     body = pm.inertias[frame.parentJoint]
     point = np.array(frame.placement.translation)
-    lo, hi = lo.copy(), hi.copy()
-    sl = slice(13 * i, 13 * i + 13)
+    base = nominal[sl]
+    lower, upper = [], []
+    nonneg = np.array([0, 4, 5, 6, 10, 11, 12])
     for mu in np.linspace(0.0, max_payload, samples):
         total = body + pin.Inertia(float(mu), point, np.zeros((3, 3)))
         th = theta_from_inertia(total.mass, np.array(total.lever), np.array(total.inertia))
         half = factor * np.abs(th)
-        lo[sl] = np.minimum(lo[sl], th - half)
-        hi[sl] = np.maximum(hi[sl], th + half)
-    nonneg = np.array([0, 4, 5, 6, 10, 11, 12]) + 13 * i
-    lo[nonneg] = np.maximum(lo[nonneg], 0.0)
-    return lo, hi
+        b_lo = np.minimum(lo[sl] + th - base, th - half)
+        b_hi = np.maximum(hi[sl] + th - base, th + half)
+        b_lo[nonneg] = np.maximum(b_lo[nonneg], 0.0)
+        lower.append(b_lo)
+        upper.append(b_hi)
+    return PayloadSet(start, np.array(lower), np.array(upper))
+
+
+def payload_bounds(model: RobotModel, nominal: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   max_payload: float, factor: float,
+                   samples: int = 21) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Widen (lo, hi) to the box around :func:`payload_set`'s boxes (the tool body's hull).
+
+    The bounds then contain the truth (the condition of the stability proof) for any payload
+    up to the limit; the controller keeps the tool body inside the boxes themselves.
+    """
+    pset = payload_set(model, nominal, lo, hi, max_payload, factor, samples)
+    return (lo, hi) if pset is None else pset.widen(lo, hi)

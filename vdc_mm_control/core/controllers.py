@@ -29,7 +29,8 @@ class ControllerConfig:
     w = 10 rad/s; see :mod:`vdc_mm_control.core.baselines`). ``parameter_bounds`` is the relative
     half-width of the adaptation bounds around the nominal parameters (0.5: nominal x [0.5, 1.5]);
     ``max_payload`` [kg] widens the bounds of the tool body for an unknown payload up to that
-    mass at the tool frame (see :func:`vdc_mm_control.core.adaptation.payload_bounds`).
+    mass at the tool frame, and keeps the tool body's estimates in the set of bodies such a
+    payload can make (see :class:`vdc_mm_control.core.adaptation.PayloadSet`).
     ``bandwidth`` (None: the gain set's) is beta of the model-scaled VDC gains,
     ``friction_eps`` (None: the gain set's) the width of VDC's smoothed Coulomb column [rad/s].
     """
@@ -98,15 +99,17 @@ def build_controller(config: ControllerConfig, model: RobotModel,
     limits = (np.asarray(config.effort_limits, dtype=float) if config.effort_limits is not None
               else model.effort_limits)
     if config.controller_type == 'vdc':
-        from vdc_mm_control.core.adaptation import model_bounds, payload_bounds
+        from vdc_mm_control.core.adaptation import model_bounds, payload_set
         from vdc_mm_control.core.vdc import VdcController
         nominal_theta = np.concatenate(list(belief.nominal_parameters().values()))
         lo, hi = model_bounds(belief, nominal_theta, config.parameter_bounds)
-        lo, hi = payload_bounds(belief, nominal_theta, lo, hi, config.max_payload,
-                                config.parameter_bounds)
+        pset = payload_set(belief, nominal_theta, lo, hi, config.max_payload,
+                           config.parameter_bounds)
+        if pset is not None:
+            lo, hi = pset.widen(lo, hi)
         return VdcController(belief, gains=config.vdc_gains(),
                              adaptation_enabled=config.adaptation_enabled, bounds=(lo, hi),
-                             effort_limits=limits)
+                             effort_limits=limits, payload=pset)
     if config.controller_type == 'pd':
         from vdc_mm_control.core.baselines import JointPdController
         return JointPdController(belief, kp=_per_joint(config.pd_kp, n, 'pd_kp'),

@@ -27,7 +27,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import pinocchio as pin
 
-from vdc_mm_control.core.adaptation import model_bounds
+from vdc_mm_control.core.adaptation import model_bounds, PayloadSet
 from vdc_mm_control.core.gains import VdcGains
 from vdc_mm_control.core.model import RobotModel
 
@@ -134,13 +134,16 @@ class VdcController:
     adaptation.model_bounds), a float factor, or a (lo, hi) pair of flat arrays in the layout of
     `parameter_labels`. initial_parameters: flat vector (default: the model's nominal).
     effort_limits: per-joint [N m]; when given, adaptation is frozen in saturated steps.
+    payload: a :class:`~vdc_mm_control.core.adaptation.PayloadSet`, the tool body's estimates
+    kept in the set of bodies an unknown payload can make (not merely in the box around it).
     """
 
     def __init__(self, model: RobotModel, gains: Optional[VdcGains] = None,
                  adaptation_enabled: bool = True,
                  bounds: Union[None, float, Tuple[np.ndarray, np.ndarray]] = None,
                  initial_parameters: Optional[np.ndarray] = None,
-                 effort_limits: Optional[Sequence[float]] = None) -> None:
+                 effort_limits: Optional[Sequence[float]] = None,
+                 payload: Optional[PayloadSet] = None) -> None:
         """Precompute all constants of the model (placements, axes, gains, layout)."""
         self.model = model
         self.gains = gains if gains is not None else VdcGains()
@@ -182,6 +185,10 @@ class VdcController:
         rate[first:first + 13 * model.n_wheels] = 0.0
         self._rate = rate
         self._act_rate = rate[self._act_off:].tolist()
+        self.payload = payload
+        if payload is not None:
+            tool = rate[payload.start:payload.start + 13]
+            self._payload_weight = 1.0 / np.maximum(tool, 1e-12 * max(tool.max(), 1e-300))
         # M_jj = S_j^T M S_j from the upper triangle of Pinocchio's M: (row, column, weight)
         self._pin_data = model.pin_model.createData()
         sel = model.selection
@@ -391,6 +398,11 @@ class VdcController:
         np.add(th, s, out=th)
         np.maximum(th, self.lower, out=th)
         np.minimum(th, self.upper, out=th)
+        pset = self.payload
+        if pset is not None:
+            tool = th[pset.start:pset.start + 13]
+            if not pset.contains(tool):
+                th[pset.start:pset.start + 13] = pset.project(tool, self._payload_weight)
         self._th = th.tolist()
 
     def _kernel(self, q, qd, qdr, qddr, sl, rec):

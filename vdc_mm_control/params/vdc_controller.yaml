@@ -174,8 +174,9 @@ vdc_controller:
     type: double
     default_value: 1.0
     read_only: true
-    description: "unknown payload at ee_frame that the adaptation bounds allow [kg]; 1.0 = the
-      arm's rated payload"
+    description: "unknown payload at ee_frame that the adaptation allows [kg]: the tool body's
+      estimates stay in the set of bodies a point mass up to this makes (its inertia grows only
+      with its mass, docs/vdc_core.md, \"Unknown payload\"); 1.0 = the arm's rated payload"
     validation:
       bounds<>: [0.0, 100.0]
   pd_kp:
