@@ -162,8 +162,7 @@ def slow_motion(payload_set_on: bool, seconds: float = 9.0, period: float = 0.01
     config = ControllerConfig(max_payload=1.0, adaptation_rate=SHIPPED_RATE,
                               actuator_adaptation_rate=params['actuator_adaptation_rate'],
                               friction_eps=params['friction_eps'])
-    gains = build_controller(config, model).gains
-    controller = VdcController(model, gains=gains, bounds=pset.widen(lo, hi),
+    controller = VdcController(model, gains=config.vdc_gains(), bounds=pset.widen(lo, hi),
                                effort_limits=model.effort_limits,
                                payload=pset if payload_set_on else None)
     truth = build_controller(ControllerConfig(adaptation_enabled=False), model)
