@@ -47,18 +47,22 @@ def robot(payload: float = 0.0) -> RobotModel:
     return model
 
 
+def theta(model: RobotModel) -> np.ndarray:
+    return np.concatenate(list(model.nominal_parameters().values()))
+
+
 def test_bounds_contain_every_payload_up_to_the_limit():
     model = robot()
-    nominal = np.concatenate(list(model.nominal_parameters().values()))
+    nominal = theta(model)
     lo, hi = model_bounds(model, nominal, 0.5)
     lo2, hi2 = payload_bounds(model, nominal, lo, hi, 1.0, 0.5)
     tool = 13 * 5                                   # platform, 2 wheels, arm links 1..3
     for mass in np.linspace(0.0, 1.0, 7):
-        truth = np.concatenate(list(robot(mass).nominal_parameters().values()))
+        truth = theta(robot(mass))
         assert np.all(truth >= lo2 - 1e-12) and np.all(truth <= hi2 + 1e-12), mass
     assert np.all(lo2 <= lo) and np.all(hi2 >= hi)
     assert np.array_equal(lo2[:tool], lo[:tool]) and np.array_equal(hi2[:tool], hi[:tool])
-    truth = np.concatenate(list(robot(0.5).nominal_parameters().values()))
+    truth = theta(robot(0.5))
     assert not np.all(truth <= hi)                  # the plain box would not contain it
 
 
@@ -84,10 +88,6 @@ def test_unknown_payload_is_learnt(payload):
     assert learnt < 5e-3, learnt
     if payload:
         assert hold(payload, max_payload=1.0, adaptation=False) > 10 * learnt
-
-
-def theta(model: RobotModel) -> np.ndarray:
-    return np.concatenate(list(model.nominal_parameters().values()))
 
 
 def tool_set(max_payload: float = 1.0):
@@ -156,8 +156,8 @@ def slow_motion(payload_set_on: bool, seconds: float = 9.0, period: float = 0.01
     model does not have, are what the adaptation then meets. Returns the largest ratio of the
     estimated to the true M_jj + J_m over the arm's joints and the run.
     """
-    model = RobotModel.from_urdf(default_urdf(), wheel_joints=WHEELS, arm_joints=ARM)
-    pset, nominal, (lo, hi) = tool_set()
+    model = robot()
+    pset, _, (lo, hi) = tool_set()
     params = resolve('vdc_controller')
     config = ControllerConfig(max_payload=1.0, adaptation_rate=SHIPPED_RATE,
                               actuator_adaptation_rate=params['actuator_adaptation_rate'],

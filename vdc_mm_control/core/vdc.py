@@ -188,7 +188,8 @@ class VdcController:
         self.payload = payload
         if payload is not None:
             tool = rate[payload.start:payload.start + 13]
-            self._payload_weight = 1.0 / np.maximum(tool, 1e-12 * max(tool.max(), 1e-300))
+            # the adaptation's metric 1 / rho (a body with rho = 0 does not move: any weight)
+            self._payload_weight = 1.0 / np.maximum(tool, np.finfo(float).tiny)
         # M_jj = S_j^T M S_j from the upper triangle of Pinocchio's M: (row, column, weight)
         self._pin_data = model.pin_model.createData()
         sel = model.selection
