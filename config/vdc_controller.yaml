@@ -96,9 +96,10 @@ vdc_controller:
     ct_kd: []
     # saturation per joint [N m]; [] = the URDF's <limit effort>
     effort_limits: []
-    # states older than this [s] are stale: zero effort (zero wheel effort and a held arm if
-    # only the wheels are stale); by their stamps, and in timer mode by the wall clock too
-    # (in on_state mode the plant waits for each answer: stamps only)
+    # states older than this [s] are stale: zero wheel effort and the arm held at its static
+    # torque (gravity) of its last pose, without feedback (if only the wheels are stale: zero
+    # wheel effort and the arm held with feedback); by their stamps, and in timer mode by the
+    # wall clock too (in on_state mode the plant waits for each answer: stamps only)
     input_timeout: 0.1
     # a state stamped further ahead of the clock than this [s] is stale
     future_tolerance: 0.02

@@ -142,18 +142,48 @@ def test_a_new_trajectory_mid_motion_continues_the_reference(model):
 
 
 def test_stale_states_by_stamp_wall_clock_and_future_stamps(model):
-    loop, _ = make_loop(model, input_timeout=0.1, future_tolerance=0.02)
+    """Stale: zero wheel effort, the arm at Pinocchio's gravity of its pose when it went stale."""
+    loop, log = make_loop(model, input_timeout=0.1, future_tolerance=0.02)
     feed(loop, 0.0)
     assert loop.step(0.0, 0.0).mode == Mode.HOLD
     res = loop.step(0.5, 0.05)                              # stamps 0.5 s old
-    assert res.mode == Mode.STALE and not np.any(res.efforts) and 'old' in res.reason
-    feed(loop, 1.0, wall=1.0)
+    assert res.mode == Mode.STALE and 'old' in res.reason and res.publish
+    assert np.all(res.efforts[:2] == 0.0)
+    assert np.allclose(res.efforts[2:], gravity(model, Q0)[2:], atol=1e-9)
+    q1 = Q0 + np.array([0.0, 0.0, 0.3, -0.4, 0.2])
+    feed(loop, 1.0, q=q1, wall=1.0)
     assert loop.step(1.0, 1.0).mode == Mode.HOLD
     res = loop.step(1.01, 1.5)                              # dead source, clock still running
     assert res.mode == Mode.STALE and 'wall clock' in res.reason
+    assert np.allclose(res.efforts[2:], gravity(model, q1)[2:], atol=1e-9)
+    feed(loop, 1.02, q=Q0, wall=1.51)                       # a late state, still stale
+    res = loop.step(1.6, 1.6)
+    assert res.mode == Mode.STALE                            # the hold stays where it began
+    assert np.allclose(res.efforts[2:], gravity(model, q1)[2:], atol=1e-9)
+    assert sum('held against gravity' in msg for _, msg in log) == 2   # once per stale spell
+    loop.set_estop(True)                                    # e-stop while stale: nothing at all
+    res = loop.step(1.7, 1.7)
+    assert res.mode == Mode.STALE and 'emergency stop' in res.reason
+    assert not np.any(res.efforts)
+    loop.set_estop(False)
     feed(loop, 4.0, wall=2.0)                               # stamped 2 s in the future
     res = loop.step(2.0, 2.0)
-    assert res.mode == Mode.STALE and 'future' in res.reason and not np.any(res.efforts)
+    assert res.mode == Mode.STALE and 'future' in res.reason and np.all(res.efforts[:2] == 0.0)
+    assert np.allclose(res.efforts[2:], gravity(model, q1)[2:], atol=1e-9)
+
+
+def test_stale_without_a_static_torque_is_zero_effort(model):
+    """A controller that cannot say what holds the arm (no static_torque) gets zero effort."""
+    class Pd:
+        def update(self, q, qd, q_d, qd_d, qdd_d, dt):
+            return 10.0 * (np.asarray(q_d) - q)
+    loop = ControlLoop(model.joint_names, model.n_wheels, Pd(), model.effort_limits,
+                       model.position_lower, model.position_upper, model.velocity_limits,
+                       LoopSettings(control_period=T, input_timeout=0.1))
+    feed(loop, 0.0)
+    assert loop.step(0.0, 0.0).mode == Mode.HOLD
+    res = loop.step(0.5, 0.5)
+    assert res.mode == Mode.STALE and not np.any(res.efforts)
 
 
 def test_stale_wheels_hold_the_arm_and_recovery_holds(model):
@@ -218,6 +248,20 @@ def test_a_source_restart_starts_over(model):
     res = loop.step(0.0, 1.0)
     assert res.mode == Mode.HOLD
     assert any('went back in time' in msg for _, msg in log)
+
+
+def test_the_clock_going_back_starts_over(model):
+    """A restarted simulation's clock: the old states are not judged on the new time line."""
+    loop, log = running_loop(model)
+    loop.step(loop.states.stamp.max() + 0.5, 5.0)           # stale: the arm's static hold
+    assert loop.mode == Mode.STALE
+    loop.clock_went_back(9.0)
+    assert loop.restarts == 1 and loop.pending is None and not loop.states.complete()
+    res = loop.step(1.0, 5.1)                               # no state on the new time line yet
+    assert res.mode == Mode.WAITING and not np.any(res.efforts)
+    assert any('went back in time' in msg for _, msg in log)
+    feed(loop, 1.0, wall=5.1)
+    assert loop.step(1.0, 5.1).mode == Mode.HOLD             # then held, as after any restart
 
 
 def test_a_malformed_state_from_the_past_is_refused_without_a_restart(model):

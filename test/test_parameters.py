@@ -358,7 +358,7 @@ def test_spec_files_restate_the_library_exactly():
 
 
 def test_common_parameters_are_every_node_s():
-    assert [s.name for s in specs(COMMON)] == ['executor', 'use_sim_time',
+    assert [s.name for s in specs(COMMON)] == ['executor', 'thread_priority', 'use_sim_time',
                                                'start_type_description_service']
     for node in NODES:
         assert set(resolve(node)) == {s.name for s in specs(node)} | {

@@ -6,8 +6,9 @@ run as processes with the package's configuration files, on simulated time publi
 simulator, the arm starting bent under gravity where the simulator puts it. The checks of the
 issue "The robot as it really is": within the first 2 s of control at most 5 % of the arm
 commands at their limit and no arm joint swinging more than 0.5 rad, then tracking; the same
-after an e-stop release (then a new plan) and after the simulator is killed (zero effort within
-input_timeout) and started again (the planner plans anew).
+after an e-stop release (then a new plan) and after the simulator is killed (within input_timeout
+zero wheel effort and the arm held against gravity, no feedback) and started again (the planner
+plans anew).
 """
 
 import re
@@ -40,16 +41,21 @@ def sim_process():
 
 
 class Recorder:
-    """Arm commands (with their wall receive time) and arm joint states (by wall time)."""
+    """Arm and wheel commands (with their wall receive time) and arm joint states (wall time)."""
 
     def __init__(self, probe):
         self.probe = probe
-        self.commands = []   # (wall, efforts)
+        self.commands = []   # (wall, arm efforts)
+        self.wheel_commands = []   # (wall, wheel efforts)
         self.states = []     # (wall, stamp, arm positions)
         self.errors = []     # (wall, arm tracking errors)
         self.used = []       # (wall, arm positions the controller acted on)
         probe.node.create_subscription(Float64MultiArray, '/arm_controller/commands',
                                        self._on_cmd, qos.COMMAND)
+        probe.node.create_subscription(
+            Float64MultiArray, '/wheel_base_controller/commands',
+            lambda m: self.wheel_commands.append((time.monotonic(), np.array(m.data))),
+            qos.COMMAND)
         # the controller's QoS (best effort): the probe sees the states the controller sees
         # (with a reliable reader it once got none from the restarted simulator for 10 s, the
         # controller all of them)
@@ -117,13 +123,14 @@ class TrackingLoss:
     """
     The "then it tracks" checks (arm error < TRACKED rad), reported at the end of the test.
 
-    Known open defect (docs/results.md, "The arm's limit cycle: the estimates, not the
-    margin"; issue 8): alone on the 2-core VM the arm tracked in 33 runs of 34 since the tool
-    body's estimates are kept in the payload set (3 of 25 lost it before, in a 5-8 Hz limit
-    cycle of joints 2 and 3); with both cores saturated by other work, 4 of 24 lost it (the
-    controller's steps up to 70 ms apart: the arm's delay margin). Such a run ends as an
-    expected failure with its figures, after every other check of the test has passed; the
-    safety checks (commands at the limit, swing, zero effort) stay hard assertions.
+    Known open defect (docs/results.md, "CPU starvation: real-time scheduling, and stale states
+    held"; issue 8): the arm's delay margin is thin when its commands act late, i.e. when the
+    loop is starved of CPU. With the package's real-time scheduling (thread_priority 50) 8 runs
+    of 8 passed alone on the 2-core VM, and with two busy loops beside the test none of 8 lost
+    the tracking (one failed the probe's own timing of the stop); without it, 4 of 13 lost the
+    tracking alone on a slow day of the VM. Such a run ends as an expected
+    failure with its figures, after every other check of the test has passed; the safety checks
+    (commands at the limit, swing, the stop) stay hard assertions.
     """
 
     def __init__(self) -> None:
@@ -178,23 +185,27 @@ def test_real_time_timer_mode_is_safe_at_start_estop_and_sim_restart(ros_node):
             ros_node.spin_for(7.0)
             lost.check('after the e-stop release', tracks(rec, time.monotonic() - 3.0, 3.0))
 
-            # 3. the simulator is killed: zero effort within input_timeout (0.1 s) + a watchdog
-            #    period; started again: held, re-planned, tracked
-            n = len(rec.commands)
+            # 3. the simulator is killed: within input_timeout (0.1 s) + a watchdog period zero
+            #    wheel effort and the arm held against gravity without feedback (one constant
+            #    command); started again: held, re-planned, tracked
             logged = len(ctrl.output)               # what the controller says from here on
             sim.proc.send_signal(signal.SIGINT)     # keep spinning: arrival times stay true
-            assert ros_node.spin_until(lambda: len(rec.commands) > n
-                                       and not np.any(rec.commands[-1][1])
-                                       and not sim.running(), 5.0)
-            zero_at = next(w for w, e in rec.commands[n:] if not np.any(e))
+            assert ros_node.spin_until(lambda: not sim.running(), 5.0)
+            ros_node.spin_for(0.3)     # the stop is out, and nothing after it: /clock stopped
+            zero_at, wheels = rec.wheel_commands[-1]
+            held_at, held = rec.commands[-1]   # the arm's hold, out with the wheels' zero
+            assert not np.any(wheels) and abs(held_at - zero_at) < 0.02, \
+                (wheels, held_at - zero_at)
+            assert np.all(np.abs(held) < ARM_LIMIT), held
             last_state = max(w for w, _, _ in rec.states if w < zero_at)
-            # zero effort within input_timeout (0.1 s) of the last state by the node's clock
+            # the stop within input_timeout (0.1 s) of the last state by the node's clock
             # (its watchdog acts one 10 ms period early; its own timer, on this loaded 2-core
             # VM, fired late once in ~80 runs: 0.100 s, allowed up to one period more);
             # seen from here, plus two deliveries (up to ~20 ms each)
-            said = [ln for ln in ctrl.output[logged:].splitlines() if 'zero effort' in ln]
-            ages = [float(a) for a in re.findall(r'for (\d+\.\d+) s ', ' '.join(said))]
-            measured.append(('zero effort after the last state [s]', zero_at - last_state, ages))
+            said = [ln for ln in ctrl.output[logged:].splitlines() if 'zero wheel effort' in ln]
+            ages = [float(a) for a in re.findall(r'(\d+\.\d+) s (?:old|\()', ' '.join(said))]
+            measured.append(('zero wheel effort after the last state [s]', zero_at - last_state,
+                             ages))
             assert ages and max(ages) < 0.1 + 0.01, said
             assert zero_at - last_state < 0.1 + 0.04, (zero_at - last_state, said)
         finally:

@@ -222,8 +222,10 @@ def test_malformed_poses_are_refused_and_a_baseline_does_not_reset(ros_node):
         assert proc.stop() == 0, proc.output
 
 
-def test_timer_mode_stale_input_gives_zero_effort(ros_node):
-    params = {'control_mode': 'timer', 'control_rate': 50.0, 'input_timeout': 0.2}
+def test_timer_mode_stale_input_stops_the_wheels_and_holds_the_arm(ros_node):
+    # adaptation off: the estimates stay the nominal model, whose static torque is the oracle's
+    params = {'control_mode': 'timer', 'control_rate': 50.0, 'input_timeout': 0.2,
+              'adaptation_enabled': False}
     with NodeProcess('vdc_controller', params=params) as proc:
         h = Harness(ros_node)
         assert ros_node.wait_for_subscribers(h.js, 1, timeout=20), proc.output
@@ -240,8 +242,13 @@ def test_timer_mode_stale_input_gives_zero_effort(ros_node):
         g, limits = gravity_torque(Q0)
         assert np.allclose(list(h.wheel[-1].data) + list(h.arm[-1].data),
                            np.clip(g, -limits, limits), atol=1e-6)
-        ros_node.spin_for(0.5)  # states stop: after input_timeout, zero effort
-        assert np.all(np.array(h.arm[-1].data) == 0.0)
+        q1 = Q0 + np.array([0.0, 0.0, 0.2, -0.3, 0.25])
+        for _ in range(3):      # the arm pushed off the trajectory: feedback against it
+            h.state(now(), q=q1)
+            ros_node.spin_for(0.03)
+        ros_node.spin_for(0.5)  # states stop: after input_timeout, zero wheel effort and the
+        g1 = gravity_torque(q1)[0]            # arm held against gravity where it was (no feedback)
+        assert np.allclose(list(h.arm[-1].data), g1[2:], atol=1e-6), proc.output
         assert np.all(np.array(h.wheel[-1].data) == 0.0)
 
         # a live control_rate (and input_timeout) change retimes the timers
@@ -275,17 +282,21 @@ def test_timer_mode_holds_before_a_trajectory_and_refuses_future_stamps(ros_node
         assert np.allclose(list(h.arm[-1].data), g[2:], atol=1e-6), proc.output
         assert np.all(np.array(h.wheel[-1].data) == 0.0)
         n = len(h.arm)
+        q1 = Q0 + np.array([0.0, 0.0, 0.2, -0.3, 0.25])
         t_future = now() + 2.0   # a state stamped 2 s ahead: stale at once, not for 2 s
-        h.state(t_future)
+        h.state(t_future, q=q1)
         assert ros_node.spin_until(lambda: len(h.arm) > n + 2, timeout=5)
-        assert np.all(np.array(h.arm[-1].data) == 0.0)
+        # stale: no feedback (the hold at Q0 would push back), zero wheel effort, the arm
+        # held against gravity where it is
+        assert np.allclose(list(h.arm[-1].data), gravity_torque(q1)[0][2:], atol=1e-6)
+        assert np.all(np.array(h.wheel[-1].data) == 0.0)
         assert ros_node.spin_until(
             lambda: any('future' in st.message for m in h.diag for st in m.status), 5.0)
         assert proc.stop() == 0, proc.output
 
 
 def test_sim_time_zero_effort_when_the_clock_dies(ros_node):
-    """A killed simulator stops /clock: the steady watchdog still zeroes the effort."""
+    """A killed simulator stops /clock: the steady watchdog still stops the control (by wall)."""
     from rosgraph_msgs.msg import Clock
     params = {'control_mode': 'timer', 'control_rate': 50.0, 'input_timeout': 0.2,
               'use_sim_time': True}
@@ -295,18 +306,24 @@ def test_sim_time_zero_effort_when_the_clock_dies(ros_node):
         assert ros_node.wait_for_subscribers(h.js, 1, timeout=20), proc.output
         assert ros_node.wait_for_subscribers(pub_clock, 1, timeout=20), proc.output
         t = 100.0
-        for _ in range(40):
+        q1 = Q0 + np.array([0.0, 0.0, 0.2, -0.3, 0.25])
+        for k in range(40):      # held at the first pose, the later states pushed away from it
             pub_clock.publish(Clock(clock=sec_to_stamp(t)))
-            h.state(t)
+            h.state(t, q=Q0 if k < 25 else q1)
             ros_node.spin_for(0.02)
             t += 0.02
-        assert np.any(np.abs(np.array(h.arm[-1].data)) > 0.05), proc.output   # holding
+        g1 = gravity_torque(q1)[0][2:]
+        holding = np.array(h.arm[-1].data)
+        assert np.any(np.abs(holding) > 0.05) and not np.allclose(holding, g1, atol=1e-3), \
+            proc.output                            # holding Q0 with feedback
         n = len(h.arm)
         stopped = ros_node.node.get_clock().now().nanoseconds * 1e-9  # wall (probe: no sim time)
-        assert ros_node.spin_until(lambda: len(h.arm) > n and not np.any(h.arm[-1].data), 2.0)
+        assert ros_node.spin_until(
+            lambda: len(h.arm) > n and np.allclose(h.arm[-1].data, g1, atol=1e-6), 2.0), \
+            (h.arm[-1].data, g1, proc.output)
         waited = ros_node.node.get_clock().now().nanoseconds * 1e-9 - stopped
         assert waited < 0.2 + 0.03, waited         # within input_timeout, plus delivery
-        assert np.all(np.array(h.wheel[-1].data) == 0.0)
+        assert np.all(np.array(h.wheel[-1].data) == 0.0)   # and the wheels have zero effort
         assert proc.stop() == 0, proc.output
 
 

@@ -7,8 +7,10 @@ returns the efforts to command and why. Modes (:class:`Mode`), in order of prece
 
 * ``waiting``: a joint has never been received: zero effort.
 * ``stale``: the arm's states are too old, by their stamps or (``wall_clock_staleness``, timer
-  mode) by the wall clock, or stamped in the future: zero effort. Only the wheels' states stale:
-  zero wheel effort and the arm held.
+  mode) by the wall clock, or stamped in the future: zero wheel effort, and the arm, without
+  feedback, the static torque (gravity) at the pose it had when its states went stale
+  (:meth:`ControlLoop.stop_for_stale_inputs`): it stays there instead of falling. Only the
+  wheels' states stale: zero wheel effort and the arm held (with feedback).
 * ``estop`` / ``disabled``: zero effort (``/emergency_stop``, ``~/enable``).
 * ``hold``: the arm holds the pose it had when the hold began, through the configured control law
   (gravity compensation plus feedback), with zero wheel effort and adaptation frozen. Entered
@@ -27,8 +29,9 @@ WheelVelocityObserver` (``wheel_observer``), its estimates from the sampled angl
 torques this loop commanded, not the drivers' differentiated counts.
 
 A joint state stamped earlier than the previous one of the same joint means that its source
-restarted (a new simulation, a rebooted driver): every state, the reference and the pending
-trajectory are forgotten and the loop starts over (``waiting``, then ``hold``).
+restarted (a new simulation, a rebooted driver), and so does the loop's clock jumping back
+(:meth:`ControlLoop.clock_went_back`): every state, the reference and the pending trajectory are
+forgotten and the loop starts over (``waiting``, then ``hold``).
 
 Times: ``t`` [s] is the loop's clock (the node's ROS clock in timer mode, the state's stamp in
 on_state mode); ``wall`` [s] is a monotonic wall clock, so that a dead ``/clock`` cannot hide stale
@@ -169,6 +172,7 @@ class ControlLoop:
         self.fault: Optional[str] = None
         self.last_frozen = ''          # why adaptation was frozen in the last step ('' = not)
         self._must_hold = False        # a stop happened: the next controlled step holds
+        self._stale_efforts: Optional[np.ndarray] = None   # the arm's hold while stale
 
     @property
     def settings(self) -> LoopSettings:
@@ -200,6 +204,15 @@ class ControlLoop:
                 if i < self.n_wheels:
                     st.velocity[i] = obs.update(i, stamp, st.position[i], st.velocity[i])
         return len(hits)
+
+    def clock_went_back(self, seconds: float) -> None:
+        """
+        Start over: the loop's clock jumped back by ``seconds`` (a restarted simulation).
+
+        As on a restarted state source: the states, stamped on the old time line, would be judged
+        against the new one (as stamped in the future) until the new source's first state came.
+        """
+        self._restart(f'the clock went back in time by {seconds:.3f} s: a restarted simulation')
 
     def set_trajectory(self, names: Sequence[str], times, positions, velocities, accelerations,
                        stamp: float) -> None:
@@ -260,6 +273,7 @@ class ControlLoop:
         self.pending = None
         self.last_t = None
         self._must_hold = True
+        self._stale_efforts = None
 
     # ------------------------------------------------------------------ staleness
     def _stale(self, indices: Sequence[int], t: float, wall: float) -> str:
@@ -310,9 +324,12 @@ class ControlLoop:
         arm_stale = self._stale(self._arm, t, wall)
         wheels_stale = self._stale(self._wheels, t, wall)
         if arm_stale or (wheels_stale and not self._arm):
-            self._stop_quietly()
-            return self._idle(t, Mode.STALE, f'joint states {arm_stale or wheels_stale}: '
-                              'zero effort', publish_when_idle, q, qd)
+            tau = self.stop_for_stale_inputs(f'joint states {arm_stale or wheels_stale}')
+            if publish_when_idle and self.wheel_observer is not None:
+                self.wheel_observer.command(t, tau[:self.n_wheels])
+            return StepResult(t=t, mode=self.mode, reason=self.reason, publish=publish_when_idle,
+                              efforts=tau, q=q, qd=qd)
+        self._stale_efforts = None
         if self.estop:
             return self._idle(t, Mode.ESTOP, 'emergency stop: zero effort', publish_when_idle,
                               q, qd)
@@ -407,14 +424,48 @@ class ControlLoop:
         return StepResult(t=t, mode=mode, reason=reason, publish=publish,
                           efforts=np.zeros(self.n), q=q, qd=qd)
 
-    def _stop_quietly(self) -> None:
-        if self.mode != Mode.STALE:
-            self._log('warn', 'joint states stale: zero effort'
-                      + ('; the trajectory is dropped' if isinstance(
+    def stop_for_stale_inputs(self, why: str) -> np.ndarray:
+        """
+        Enter ``stale`` for the reason ``why``; return the efforts to command while it lasts.
+
+        The trajectory is dropped and the next controlled step holds. Zero wheel effort; the
+        arm gets, without feedback, the controller's static torque at the arm pose last measured
+        when the inputs went stale (``static_torque``: gravity and the actuators' constant
+        offsets of its model and estimates, clipped to the effort limits), so that it stays where
+        it was (its gear friction does the rest) instead of falling, as it does with zero effort.
+        Zero arm effort as well under the e-stop, when disabled, or for a controller without
+        ``static_torque``.
+        """
+        if self._stale_efforts is None:
+            self._log('warn', f'{why}: zero wheel effort, the arm held against gravity where it '
+                      'was' + ('; the trajectory is dropped' if isinstance(
                           self.reference, TrajectoryReference) else ''))
+            self._stale_efforts = self._static_efforts(self.states.position)
         self.reference = None
         self.pending = None
         self._must_hold = True
+        self.mode = Mode.STALE
+        if self.estop or not self.enabled:
+            self.reason = why + ': zero effort (' + (
+                'emergency stop' if self.estop else 'output disabled') + ')'
+            return np.zeros(self.n)
+        self.reason = why + ': zero wheel effort, the arm held against gravity (no feedback)'
+        return self._stale_efforts.copy()
+
+    def _static_efforts(self, q: np.ndarray) -> np.ndarray:
+        """Return zero wheel effort and the controller's clipped static arm torque at ``q``."""
+        tau = np.zeros(self.n)
+        static = getattr(self.controller, 'static_torque', None)
+        if static is None or not self._arm:
+            return tau
+        try:
+            raw = np.asarray(static(q), dtype=float)
+        except ValueError:
+            return tau
+        if raw.shape == (self.n,) and np.all(np.isfinite(raw)):
+            nw = self.n_wheels
+            tau[nw:] = np.clip(raw[nw:], -self.effort_limits[nw:], self.effort_limits[nw:])
+        return tau
 
     def _dt(self, t: float) -> float:
         nominal = self.settings.control_period

@@ -57,6 +57,11 @@ class JointPdController:
         self._fv, self._fc = act[:, 1], act[:, 2]
         self.eps = friction_eps
 
+    def static_torque(self, q) -> np.ndarray:
+        """Return the nominal gravity torque g_red(q) [N m] (held at rest; no feedback)."""
+        q = np.asarray(q, dtype=float)
+        return reduced_dynamics(self.model, self._data, q, np.zeros_like(q))[1]
+
     def update(self, q, qd, q_d, qd_d, qdd_d, dt) -> np.ndarray:
         """Return the PD (+ compensation) torque [N m]."""
         q = np.asarray(q, dtype=float)
@@ -90,6 +95,11 @@ class ComputedTorqueController:
         act = np.array([model.actuator_theta(k) for k in range(n)])
         self._jm, self._fv, self._fc, self._f0 = act.T
         self.eps = friction_eps
+
+    def static_torque(self, q) -> np.ndarray:
+        """Return h_red(q, 0) + the actuators' offsets [N m] of the nominal model (at rest)."""
+        q = np.asarray(q, dtype=float)
+        return reduced_dynamics(self.model, self._data, q, np.zeros_like(q))[1] + self._f0
 
     def update(self, q, qd, q_d, qd_d, qdd_d, dt) -> np.ndarray:
         """Return the computed torque [N m]."""

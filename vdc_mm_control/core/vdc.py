@@ -305,6 +305,17 @@ class VdcController:
         tau, _ = self._kernel(ql, qdl, qdl, qddl, None, None)
         return np.array(tau)
 
+    def static_torque(self, q: Sequence[float]) -> np.ndarray:
+        """
+        Return the torques [N m / N] that hold the robot at rest at ``q``: Y(q, 0, 0) theta-hat.
+
+        Gravity and the actuators' constant offsets with the current estimates (a payload the
+        estimates have found included); no feedback. What the loop commands while the arm's
+        states are stale.
+        """
+        zero = [0.0] * self.n
+        return self.inverse_dynamics(q, zero, zero)
+
     def update(self, q: Sequence[float], qd: Sequence[float], q_d: Sequence[float],
                qd_d: Sequence[float], qdd_d: Sequence[float], dt: float) -> np.ndarray:
         """

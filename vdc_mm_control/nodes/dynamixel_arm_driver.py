@@ -74,6 +74,7 @@ class DynamixelArmDriver(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, connect to the servos (safe sequence) and start the bus thread."""
         super().__init__('dynamixel_arm_driver', **kwargs)
+        self.real_time = True                # thread_priority applies (ros_common/node_main.py)
         self._log = node_logger(self)
         self.params = ParameterSet(self, SPECS, cross_check=_cross_check,
                                    on_change=self._on_params)

@@ -64,6 +64,7 @@ class PybulletSim(Node):
         self.wheel_joints: List[str] = list(v['wheel_joints'])
         self.arm_joints: List[str] = list(v['arm_joints'])
         self.lockstep: bool = v['lockstep']
+        self.real_time = not self.lockstep   # thread_priority applies (ros_common/node_main.py)
         self.robot = build_robot(v)
         for notice in self.robot.notices:
             self.get_logger().info(f'robot description: {notice}')

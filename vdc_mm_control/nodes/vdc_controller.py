@@ -29,7 +29,7 @@ from typing import List, Optional
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.clock import Clock, ClockChange, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -77,6 +77,7 @@ class VdcControllerNode(Node):
         for notice in self.model.notices:
             self.get_logger().info(f'robot description: {notice}')
         self.timer_mode = p['control_mode'] == 'timer'
+        self.real_time = self.timer_mode     # thread_priority applies (ros_common/node_main.py)
         self.timer_stats = StepTimer()
         self._last_step_wall = time.monotonic()
         self._watchdog_zeroed = False
@@ -244,12 +245,13 @@ class VdcControllerNode(Node):
 
     def _on_watchdog(self) -> None:
         """
-        Zero effort when the inputs are stale by the wall clock (timer mode, every 10 ms).
+        Stop when the inputs are stale by the wall clock (timer mode, checked every 10 ms).
 
         The joint states were received, or a control step ran, longer ago than input_timeout
         less one watchdog period (with use_sim_time a stopped /clock stops the control timer,
-        which then can no longer judge anything): checked every period, the zero is out
-        within input_timeout of the last state, not one period after it.
+        which then can no longer judge anything): checked every period, the stop (zero wheel
+        effort, the arm's static hold: :meth:`ControlLoop.stop_for_stale_inputs`) is out within
+        input_timeout of the last state, not one period after it.
         """
         if self._watchdog_zeroed or self._shut_down:
             return
@@ -260,18 +262,18 @@ class VdcControllerNode(Node):
         if idle <= timeout and not (self.loop.states.complete() and received > timeout):
             return
         self._watchdog_zeroed = True
-        self.loop.mode = Mode.STALE
-        self.loop.reason = (f'joint states not received for {received:.3f} s' if received >
-                            timeout else f'no control step for {idle:.3f} s (has /clock '
-                            'stopped?)') + ' (wall clock): zero effort'
-        self.get_logger().warning(self.loop.reason)
-        self._publish(np.zeros(self.n), arm=self.loop.states.complete())
+        tau = self.loop.stop_for_stale_inputs(
+            (f'joint states not received for {received:.3f} s' if received > timeout
+             else f'no control step for {idle:.3f} s (has /clock stopped?)') + ' (wall clock)')
+        self._publish(tau, arm=self.loop.states.complete())
 
     def _watchdog_period(self) -> float:
         """Return the wall watchdog's period [s]: 10 ms, at most half of input_timeout."""
         return min(WATCHDOG_PERIOD, 0.5 * self.params['input_timeout'])
 
     def _on_clock_jump(self, jump) -> None:
+        if jump.delta.nanoseconds < 0 and jump.clock_change == ClockChange.ROS_TIME_NO_CHANGE:
+            self.loop.clock_went_back(-jump.delta.nanoseconds * 1e-9)   # a new simulation
         if jump.delta.nanoseconds < 0 and self.timer is not None:
             self.timer.reset()
 

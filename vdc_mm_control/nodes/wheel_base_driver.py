@@ -49,6 +49,7 @@ class WheelBaseDriver(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('wheel_base_driver', **kwargs)
+        self.real_time = True                # thread_priority applies (ros_common/node_main.py)
         self._log = node_logger(self)
         self.params = ParameterSet(self, SPECS, cross_check=_cross_check,
                                    on_change=self._on_params)

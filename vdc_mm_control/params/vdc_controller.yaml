@@ -221,9 +221,10 @@ vdc_controller:
   input_timeout:
     type: double
     default_value: 0.1
-    description: "states older than this [s] are stale: zero effort (zero wheel effort and a held
-      arm if only the wheels are stale); by their stamps, and in timer mode by the wall clock too
-      (in on_state mode the plant waits for each answer: stamps only)"
+    description: "states older than this [s] are stale: zero wheel effort and the arm held at its
+      static torque (gravity) of its last pose, without feedback (if only the wheels are stale:
+      zero wheel effort and the arm held with feedback); by their stamps, and in timer mode by
+      the wall clock too (in on_state mode the plant waits for each answer: stamps only)"
     validation:
       bounds<>: [0.001, 10.0]
   future_tolerance:

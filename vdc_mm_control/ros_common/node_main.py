@@ -19,6 +19,7 @@ from vdc_mm_control.params.rcl_yaml import Section
 from vdc_mm_control.params.resolver import load_sources, node_specs, resolve_specs
 from vdc_mm_control.ros_common import DUMP_STACKS_SIGNAL
 from vdc_mm_control.ros_common.params import ParameterSet, use_startup_sources
+from vdc_mm_control.ros_common.scheduling import apply_thread_priority
 
 #: Exit codes: 0 clean stop, 1 runtime failure, 2 bad parameter or failed start-up.
 EXIT_OK, EXIT_FAILURE, EXIT_STARTUP = 0, 1, 2
@@ -42,6 +43,8 @@ def shutdown_requested() -> bool:
 
 #: The ``executor`` parameter every node gets (vdc_mm_control/params/common.yaml).
 EXECUTOR_SPEC = next(s for s in specs(COMMON) if s.name == 'executor')
+#: The ``thread_priority`` parameter every node gets (applied while ``node.real_time``).
+PRIORITY_SPEC = next(s for s in specs(COMMON) if s.name == 'thread_priority')
 
 
 def spec_name(factory: Callable[[], Node]) -> Optional[str]:
@@ -100,8 +103,9 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
     flag that the loop checks every 50 ms. A node may implement ``run(executor)`` to drive its
     own loop; it must return when :func:`shutdown_requested` or ``not rclpy.ok()``.
     :class:`StartupError` (and :class:`ParameterError`) raised by the factory is logged as fatal
-    and gives exit code 2. Every node also gets the read-only parameter
-    ``executor`` (``single`` | ``events``).
+    and gives exit code 2. Every node also gets the read-only parameters
+    ``executor`` (``single`` | ``events``) and ``thread_priority`` (SCHED_FIFO for all its
+    threads when the node's ``real_time`` attribute is true: :mod:`.scheduling`).
 
     Before rclpy starts, every ``--params-file`` and ``-p`` of ``args`` is checked for the
     node (:func:`check_parameters`): a wrong value in any of them exits with code 2 naming the
@@ -127,10 +131,8 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
     try:
         try:
             node = factory()
-            if node.has_parameter('executor'):  # the node declared it itself
-                kind = node.get_parameter('executor').value
-            else:
-                kind = ParameterSet(node, (EXECUTOR_SPEC,))['executor']
+            kind = _common_parameter(node, EXECUTOR_SPEC)
+            _schedule(node, _common_parameter(node, PRIORITY_SPEC))
         except StartupError as exc:
             _fatal(str(exc))
             if node is not None:
@@ -178,6 +180,24 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _common_parameter(node: Node, spec):
+    """Return the value of a common parameter, declared here unless the node declared it."""
+    if node.has_parameter(spec.name):
+        return node.get_parameter(spec.name).value
+    return ParameterSet(node, (spec,))[spec.name]
+
+
+def _schedule(node: Node, priority: int) -> None:
+    """Apply ``thread_priority`` when the node says it runs in real time (``real_time``)."""
+    if priority <= 0 or not getattr(node, 'real_time', False):
+        return
+    why = apply_thread_priority(priority)
+    if why is None:
+        node.get_logger().info(f'real-time scheduling: SCHED_FIFO priority {priority}')
+    else:
+        node.get_logger().warning(f'thread_priority {priority}: {why}; normal scheduling')
 
 
 def _fatal(message: str) -> None:
