@@ -80,16 +80,42 @@ def policies(pid):
 @pytest.mark.skipif(not can_use_fifo(), reason='SCHED_FIFO not permitted for this user')
 @pytest.mark.parametrize('mode', ['timer', 'on_state'])
 def test_the_controller_is_real_time_in_timer_mode_only(ros_node, mode):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from vdc_mm_control.ros_common import qos
+    diags = ros_node.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
     params = {'control_mode': mode, 'thread_priority': 12}
     with NodeProcess('vdc_controller', params=params) as proc:
         if mode == 'timer':
             assert proc.wait_for_output('SCHED_FIFO priority 12', 30), proc.output
             rows = policies(proc.proc.pid)
             assert len(rows) >= 3 and all(r == (os.SCHED_FIFO, 12) for r in rows), rows
+            assert ros_node.spin_until(lambda: any(
+                'scheduling' in st.name and st.message == 'SCHED_FIFO priority 12'
+                for m in diags for st in m.status), 10.0)
         else:
             assert proc.wait_for_output('vdc controller for', 30), proc.output
             time.sleep(1.0)          # past the point where run_node would have applied it
             rows = policies(proc.proc.pid)
             assert len(rows) >= 3 and all(r[0] == os.SCHED_OTHER for r in rows), rows
             assert 'SCHED_FIFO' not in proc.output
+        assert proc.stop() == 0, proc.output
+
+
+@pytest.mark.skipif(shutil.which('setpriv') is None or os.geteuid() != 0
+                    or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] > 0,
+                    reason='needs root (to drop CAP_SYS_NICE) with no rtprio limit')
+def test_a_controller_without_the_right_warns_and_runs_normally(ros_node):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from vdc_mm_control.ros_common import qos
+    diags = ros_node.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+    command = ['setpriv', '--bounding-set=-sys_nice', '--inh-caps=-sys_nice', sys.executable,
+               '-u', '-m', 'vdc_mm_control.nodes.vdc_controller']
+    with NodeProcess('vdc_controller', params={'control_mode': 'timer'},
+                     command=command) as proc:
+        assert proc.wait_for_output('normal scheduling', 30), proc.output
+        assert 'thread_priority 50: not permitted' in proc.output
+        assert all(r[0] == os.SCHED_OTHER for r in policies(proc.proc.pid))
+        assert ros_node.spin_until(lambda: any(
+            'scheduling' in st.name and st.level == DiagnosticStatus.WARN
+            and 'not permitted' in st.message for m in diags for st in m.status), 10.0)
         assert proc.stop() == 0, proc.output

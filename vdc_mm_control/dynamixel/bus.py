@@ -75,6 +75,25 @@ class ShortTimeoutPortHandler(sdk.PortHandler):
         self.packet_timeout = (self.tx_time_per_byte * packet_length
                                + 2.0 * self.latency_ms + self.margin_ms)
 
+    def readPort(self, length):  # noqa: N802 - SDK API name
+        """
+        Override of the SDK's read: wait for bytes (select) instead of spinning.
+
+        The SDK opens the port with timeout 0 and calls this in a loop until its packet timeout:
+        a busy loop, a whole core for the length of every reply, which under SCHED_FIFO
+        (``thread_priority``) nothing else on that core could interrupt. Here, when nothing has
+        arrived, the call waits until a byte does, or for at most 1 ms or what is left of the
+        packet timeout; bytes are returned as soon as they are there, as before.
+        """
+        data = self.ser.read(length)
+        if data or length <= 0:
+            return data
+        left_ms = self.packet_timeout - self.getTimeSinceStart()
+        if left_ms > 0.0:
+            select.select([self.ser.fileno()], [], [], min(left_ms, 1.0) * 1e-3)
+            data = self.ser.read(length)
+        return data
+
 
 def latency_timer_path(port: str) -> str:
     """Return the sysfs path of the FTDI latency timer for a serial device (symlinks resolved)."""

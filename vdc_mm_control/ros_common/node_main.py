@@ -17,7 +17,7 @@ from vdc_mm_control.errors import StartupError
 from vdc_mm_control.params import COMMON, has_specs, parse_ros_arguments, specs
 from vdc_mm_control.params.rcl_yaml import Section
 from vdc_mm_control.params.resolver import load_sources, node_specs, resolve_specs
-from vdc_mm_control.ros_common import DUMP_STACKS_SIGNAL
+from vdc_mm_control.ros_common import diagnostics as diag, DUMP_STACKS_SIGNAL
 from vdc_mm_control.ros_common.params import ParameterSet, use_startup_sources
 from vdc_mm_control.ros_common.scheduling import apply_thread_priority
 
@@ -190,14 +190,25 @@ def _common_parameter(node: Node, spec):
 
 
 def _schedule(node: Node, priority: int) -> None:
-    """Apply ``thread_priority`` when the node says it runs in real time (``real_time``)."""
-    if priority <= 0 or not getattr(node, 'real_time', False):
+    """
+    Apply ``thread_priority`` when the node says it runs in real time (``real_time``).
+
+    Said in the log and, for a node with ``diagnostics``, in a ``scheduling`` status (WARN when
+    a real-time node could not have it).
+    """
+    if not getattr(node, 'real_time', False):
         return
-    why = apply_thread_priority(priority)
+    why = apply_thread_priority(priority) if priority > 0 else 'thread_priority 0'
     if why is None:
+        status = (diag.OK, f'SCHED_FIFO priority {priority}')
         node.get_logger().info(f'real-time scheduling: SCHED_FIFO priority {priority}')
     else:
-        node.get_logger().warning(f'thread_priority {priority}: {why}; normal scheduling')
+        status = (diag.WARN, f'normal scheduling ({why})')
+        if priority > 0:
+            node.get_logger().warning(f'thread_priority {priority}: {why}; normal scheduling')
+    tasks = getattr(node, 'diagnostics', None)
+    if isinstance(tasks, diag.Diagnostics):
+        tasks.add_task('scheduling', lambda: (*status, {'thread_priority': priority}))
 
 
 def _fatal(message: str) -> None:
