@@ -14,8 +14,9 @@ to it.
   one command pair per processed state, nothing before the first trajectory (the lockstep
   simulation does not advance meanwhile), so every run is deterministic.
 * ``timer`` (hardware, real time): a step every 1/``control_rate`` s from the latest states; the
-  arm is held before the first trajectory; a steady-clock watchdog commands zero effort when no
-  step ran for ``input_timeout`` wall seconds (a stopped ``/clock`` stops the ROS timer). Until
+  arm is held before the first trajectory; a steady-clock watchdog stops the control (zero wheel
+  effort, the arm at its static torque, no feedback) when no state came or no step ran for
+  ``input_timeout`` wall seconds (a stopped ``/clock`` stops the ROS timer). Until
   every joint's state has been received the arm gets no command at all (the drivers and the
   simulator hold it themselves while no command comes; a zero would drop it), the wheels zero.
 """
