@@ -125,8 +125,8 @@ class TrackingLoss:
 
     Known open defect (docs/results.md, "CPU starvation: real-time scheduling, and stale states
     held"; issue 8): the arm's delay margin is thin when its commands act late, i.e. when the
-    loop is starved of CPU. With the package's real-time scheduling (thread_priority 50) 8 runs
-    of 8 passed alone on the 2-core VM, and with two busy loops beside the test none of 8 lost
+    loop is starved of CPU. With the package's real-time scheduling (thread_priority 50) 14 runs
+    of 14 passed alone on the 2-core VM, and with two busy loops beside the test none of 8 lost
     the tracking (one failed the probe's own timing of the stop); without it, 4 of 13 lost the
     tracking alone on a slow day of the VM. Such a run ends as an expected
     failure with its figures, after every other check of the test has passed; the safety checks
