@@ -22,7 +22,7 @@ RATE = np.array([0.0, 0.0, 0.15, 0.25, -0.3])    # [rad/s] the arm moving when t
 
 
 def run(zero_while_stale: bool):
-    """Return (true arm positions while stale, the loop's modes while stale, the effort limits)."""
+    """Return (true arm positions while stale, the loop's modes while stale)."""
     sim_v = resolve('pybullet_sim')
     sim_v.update(initial_joint_positions=START)
     robot = build_robot(sim_v)
@@ -49,7 +49,7 @@ def run(zero_while_stale: bool):
                     if zero_while_stale:
                         efforts = np.zeros_like(efforts)
             state = robot.step(efforts)
-        return np.array(arm), modes, robot.effort_limits
+        return np.array(arm), modes
     finally:
         robot.close()
 
@@ -60,7 +60,7 @@ def held():
 
 
 def test_stale_arm_states_hold_the_arm_where_it_was(held):
-    arm, modes, _ = held
+    arm, modes = held
     assert Mode.TRACKING in modes[:3] and modes[-1] == Mode.STALE     # stale after 0.1 s
     assert len(arm) > 50
     moved = np.abs(arm - arm[0]).max(axis=0)
@@ -68,8 +68,8 @@ def test_stale_arm_states_hold_the_arm_where_it_was(held):
     assert np.all(moved < 0.03), moved
 
 
-def test_zero_effort_while_stale_drops_the_arm(held):
+def test_zero_effort_while_stale_drops_the_arm():
     """What the hold avoids (and that the check above can fail): with zero effort it falls."""
-    arm, _, _ = run(zero_while_stale=True)
+    arm, _ = run(zero_while_stale=True)
     moved = np.abs(arm - arm[0]).max(axis=0)
     assert np.max(moved) > 0.3, moved

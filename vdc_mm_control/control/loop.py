@@ -325,10 +325,7 @@ class ControlLoop:
         wheels_stale = self._stale(self._wheels, t, wall)
         if arm_stale or (wheels_stale and not self._arm):
             tau = self.stop_for_stale_inputs(f'joint states {arm_stale or wheels_stale}')
-            if publish_when_idle and self.wheel_observer is not None:
-                self.wheel_observer.command(t, tau[:self.n_wheels])
-            return StepResult(t=t, mode=self.mode, reason=self.reason, publish=publish_when_idle,
-                              efforts=tau, q=q, qd=qd)
+            return self._idle(t, self.mode, self.reason, publish_when_idle, q, qd, tau)
         self._stale_efforts = None
         if self.estop:
             return self._idle(t, Mode.ESTOP, 'emergency stop: zero effort', publish_when_idle,
@@ -417,12 +414,14 @@ class ControlLoop:
             desired = self.kin.ee_position(pose, res.q_d[nw:])
         return actual, desired
 
-    def _idle(self, t: float, mode: Mode, reason: str, publish: bool, q, qd) -> StepResult:
+    def _idle(self, t: float, mode: Mode, reason: str, publish: bool, q, qd,
+              efforts: Optional[np.ndarray] = None) -> StepResult:
+        """Return a step without control, ``efforts`` (default zero) told to the observer."""
+        tau = np.zeros(self.n) if efforts is None else efforts
         self.mode, self.reason = mode, reason
         if publish and self.wheel_observer is not None:
-            self.wheel_observer.command(t, np.zeros(self.n_wheels))
-        return StepResult(t=t, mode=mode, reason=reason, publish=publish,
-                          efforts=np.zeros(self.n), q=q, qd=qd)
+            self.wheel_observer.command(t, tau[:self.n_wheels])
+        return StepResult(t=t, mode=mode, reason=reason, publish=publish, efforts=tau, q=q, qd=qd)
 
     def stop_for_stale_inputs(self, why: str) -> np.ndarray:
         """
