@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -24,6 +25,21 @@ def format_param(value: Any) -> str:
     if isinstance(value, str):
         return "'" + value + "'" if value == '' or any(c in value for c in ' ,[]:') else value
     return str(value)
+
+
+def can_use_fifo() -> bool:
+    """Return whether this user may run threads under SCHED_FIFO at priority 10 or more."""
+    try:
+        return os.sched_get_priority_max(os.SCHED_FIFO) >= 10 and (
+            os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= 10)
+    except (AttributeError, OSError):
+        return False
+
+
+def policies(pid: int) -> List[tuple]:
+    """Return (scheduling policy, priority) of every thread of process ``pid`` (from /proc)."""
+    tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    return [(os.sched_getscheduler(t), os.sched_getparam(t).sched_priority) for t in tids]
 
 
 class NodeProcess:

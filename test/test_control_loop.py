@@ -186,6 +186,20 @@ def test_stale_without_a_static_torque_is_zero_effort(model):
     assert res.mode == Mode.STALE and not np.any(res.efforts)
 
 
+def test_stale_before_every_joint_was_received_holds_at_the_first_complete_pose(model):
+    """The watchdog's stop with a joint never received: zero effort, then the hold at the pose."""
+    loop, log = make_loop(model, input_timeout=0.1)
+    feed(loop, 0.0, q=Q0[2:], names=model.joint_names[2:])     # the arm only, no wheels yet
+    tau = loop.stop_for_stale_inputs('no control step for 0.2 s')
+    assert loop.mode == Mode.STALE and 'incomplete' in loop.reason and not np.any(tau)
+    q1 = Q0 + np.array([0.0, 0.0, 0.2, -0.3, 0.1])
+    feed(loop, 0.01, q=q1)                                     # every joint now
+    tau = loop.stop_for_stale_inputs('no control step for 0.3 s')
+    assert np.all(tau[:2] == 0.0)
+    assert np.allclose(tau[2:], gravity(model, q1)[2:], atol=1e-9)
+    assert sum('held against gravity' in msg for _, msg in log) == 1
+
+
 def test_stale_wheels_hold_the_arm_and_recovery_holds(model):
     loop, log = make_loop(model, input_timeout=0.1)
     feed(loop, 0.0)

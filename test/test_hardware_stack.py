@@ -7,14 +7,16 @@ the base MCU are the project's emulators on pseudo-terminals. The servos are fro
 so with a trajectory that holds that posture the controller must command exactly the gravity
 torque (Pinocchio, reduced through the wheel kinematics) and the servos' Goal Current registers
 must hold that torque converted with the datasheet units. This is the sim <-> hardware
-interchangeability check: the controller runs unchanged against the drivers.
+interchangeability check: the controller runs unchanged against the drivers. All three run in
+real time: where SCHED_FIFO is permitted, every thread of theirs has ``thread_priority`` 50.
 """
 
 import math
+import os
 import pathlib
 
 from builtin_interfaces.msg import Duration
-from node_process import NodeProcess
+from node_process import can_use_fifo, NodeProcess, policies
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -106,6 +108,10 @@ def test_controller_drives_emulated_hardware(tmp_path, ros_node):
         assert ros_node.spin_until(lambda: base.snapshot()['mode'] == Mode.CURRENT, 10.0), \
             (base.snapshot(), '\n'.join(p.output for p in procs))
         assert base.snapshot()['accepted'] > 0
+        if can_use_fifo():
+            for p in procs:
+                rows = policies(p.proc.pid)
+                assert all(r == (os.SCHED_FIFO, 50) for r in rows), (p.args[:4], rows)
 
         codes = [p.stop() for p in reversed(procs)]
         assert codes == [0, 0, 0], '\n'.join(p.output for p in procs)

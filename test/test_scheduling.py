@@ -14,7 +14,7 @@ import sys
 import textwrap
 import time
 
-from node_process import NodeProcess
+from node_process import can_use_fifo, NodeProcess, policies
 import pytest
 
 pytestmark = pytest.mark.skipif(not hasattr(os, 'sched_getscheduler'), reason='Linux only')
@@ -41,14 +41,6 @@ def child(priority, prefix=()):
     return eval(out.stdout.strip().splitlines()[-1])    # noqa: S307 - our own repr
 
 
-def can_use_fifo():
-    try:
-        return os.sched_get_priority_max(os.SCHED_FIFO) >= 10 and (
-            os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= 10)
-    except (AttributeError, OSError):
-        return False
-
-
 @pytest.mark.skipif(not can_use_fifo(), reason='SCHED_FIFO not permitted for this user')
 def test_every_thread_before_and_after_gets_the_priority():
     why, rows = child(10)
@@ -72,32 +64,42 @@ def test_not_permitted_says_why_and_keeps_normal_scheduling():
     assert all(r[0] == os.SCHED_OTHER for r in rows), rows
 
 
-def policies(pid):
-    tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
-    return [(os.sched_getscheduler(t), os.sched_getparam(t).sched_priority) for t in tids]
+#: (node, parameters, the line that says it started, the priority its threads get (0: normal),
+#: the scheduling status it reports (None: none, as it does not run in real time)).
+NODES = {
+    'controller, timer': ('vdc_controller', {'control_mode': 'timer'}, 'vdc controller for', 12,
+                          'SCHED_FIFO priority 12'),
+    'controller, on_state': ('vdc_controller', {'control_mode': 'on_state'},
+                             'vdc controller for', 0, None),
+    'controller, timer, priority 0': ('vdc_controller', {'control_mode': 'timer',
+                                                         'thread_priority': 0},
+                                      'vdc controller for', 0,
+                                      'normal scheduling (thread_priority 0)'),
+    'simulator, real time': ('pybullet_sim', {'lockstep': False}, 'pybullet_sim ready', 12,
+                             'SCHED_FIFO priority 12'),
+    'simulator, lockstep': ('pybullet_sim', {'lockstep': True}, 'pybullet_sim ready', 0, None),
+}
 
 
 @pytest.mark.skipif(not can_use_fifo(), reason='SCHED_FIFO not permitted for this user')
-@pytest.mark.parametrize('mode', ['timer', 'on_state'])
-def test_the_controller_is_real_time_in_timer_mode_only(ros_node, mode):
-    from diagnostic_msgs.msg import DiagnosticArray
+@pytest.mark.parametrize('case', list(NODES))
+def test_a_node_is_real_time_exactly_when_it_runs_in_real_time(ros_node, case):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from vdc_mm_control.ros_common import qos
+    module, params, ready, priority, message = NODES[case]
     diags = ros_node.subscribe(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
-    params = {'control_mode': mode, 'thread_priority': 12}
-    with NodeProcess('vdc_controller', params=params) as proc:
-        if mode == 'timer':
-            assert proc.wait_for_output('SCHED_FIFO priority 12', 30), proc.output
-            rows = policies(proc.proc.pid)
-            assert len(rows) >= 3 and all(r == (os.SCHED_FIFO, 12) for r in rows), rows
-            assert ros_node.spin_until(lambda: any(
-                'scheduling' in st.name and st.message == 'SCHED_FIFO priority 12'
-                for m in diags for st in m.status), 10.0)
+    with NodeProcess(module, params={'thread_priority': 12, **params}) as proc:
+        assert proc.wait_for_output(ready, 60), proc.output
+        time.sleep(1.0)          # past the point where run_node applies it
+        rows = policies(proc.proc.pid)
+        want = (os.SCHED_FIFO, priority) if priority else (os.SCHED_OTHER, 0)
+        assert len(rows) >= 3 and all(r == want for r in rows), rows
+        if message is None:
+            assert 'SCHED_FIFO' not in proc.output and 'normal scheduling' not in proc.output
         else:
-            assert proc.wait_for_output('vdc controller for', 30), proc.output
-            time.sleep(1.0)          # past the point where run_node would have applied it
-            rows = policies(proc.proc.pid)
-            assert len(rows) >= 3 and all(r[0] == os.SCHED_OTHER for r in rows), rows
-            assert 'SCHED_FIFO' not in proc.output
+            assert ros_node.spin_until(lambda: any(
+                'scheduling' in st.name and st.message == message
+                and st.level == DiagnosticStatus.OK for m in diags for st in m.status), 10.0)
         assert proc.stop() == 0, proc.output
 
 

@@ -173,6 +173,7 @@ class ControlLoop:
         self.last_frozen = ''          # why adaptation was frozen in the last step ('' = not)
         self._must_hold = False        # a stop happened: the next controlled step holds
         self._stale_efforts: Optional[np.ndarray] = None   # the arm's hold while stale
+        self._stale_logged = False                         # the stale spell was logged
 
     @property
     def settings(self) -> LoopSettings:
@@ -274,6 +275,7 @@ class ControlLoop:
         self.last_t = None
         self._must_hold = True
         self._stale_efforts = None
+        self._stale_logged = False
 
     # ------------------------------------------------------------------ staleness
     def _stale(self, indices: Sequence[int], t: float, wall: float) -> str:
@@ -327,6 +329,7 @@ class ControlLoop:
             tau = self.stop_for_stale_inputs(f'joint states {arm_stale or wheels_stale}')
             return self._idle(t, self.mode, self.reason, publish_when_idle, q, qd, tau)
         self._stale_efforts = None
+        self._stale_logged = False
         if self.estop:
             return self._idle(t, Mode.ESTOP, 'emergency stop: zero effort', publish_when_idle,
                               q, qd)
@@ -432,13 +435,16 @@ class ControlLoop:
         when the inputs went stale (``static_torque``: gravity and the actuators' constant
         offsets of its model and estimates, clipped to the effort limits), so that it stays where
         it was (its gear friction does the rest) instead of falling, as it does with zero effort.
-        Zero arm effort as well under the e-stop, when disabled, or for a controller without
-        ``static_torque``.
+        Zero arm effort as well under the e-stop, when disabled, for a controller without
+        ``static_torque``, and while a joint has never been received (the pose is not known; the
+        hold is taken at the first complete pose).
         """
-        if self._stale_efforts is None:
+        if not self._stale_logged:
+            self._stale_logged = True
             self._log('warn', f'{why}: zero wheel effort, the arm held against gravity where it '
                       'was' + ('; the trajectory is dropped' if isinstance(
                           self.reference, TrajectoryReference) else ''))
+        if self._stale_efforts is None and self.states.complete():
             self._stale_efforts = self._static_efforts(self.states.position)
         self.reference = None
         self.pending = None
@@ -447,6 +453,9 @@ class ControlLoop:
         if self.estop or not self.enabled:
             self.reason = why + ': zero effort (' + (
                 'emergency stop' if self.estop else 'output disabled') + ')'
+            return np.zeros(self.n)
+        if self._stale_efforts is None:
+            self.reason = why + ': zero effort (joint states incomplete)'
             return np.zeros(self.n)
         self.reason = why + ': zero wheel effort, the arm held against gravity (no feedback)'
         return self._stale_efforts.copy()

@@ -193,18 +193,22 @@ def _schedule(node: Node, priority: int) -> None:
     """
     Apply ``thread_priority`` when the node says it runs in real time (``real_time``).
 
-    Said in the log and, for a node with ``diagnostics``, in a ``scheduling`` status (WARN when
-    a real-time node could not have it).
+    Said in the log and, for a node with ``diagnostics``, in a ``scheduling`` status: OK with
+    SCHED_FIFO, OK with normal scheduling asked for (``thread_priority`` 0), WARN when a
+    real-time node could not have it.
     """
     if not getattr(node, 'real_time', False):
         return
-    why = apply_thread_priority(priority) if priority > 0 else 'thread_priority 0'
-    if why is None:
-        status = (diag.OK, f'SCHED_FIFO priority {priority}')
-        node.get_logger().info(f'real-time scheduling: SCHED_FIFO priority {priority}')
+    if priority <= 0:
+        status = (diag.OK, 'normal scheduling (thread_priority 0)')
+        node.get_logger().info('thread_priority 0: normal scheduling')
     else:
-        status = (diag.WARN, f'normal scheduling ({why})')
-        if priority > 0:
+        why = apply_thread_priority(priority)
+        if why is None:
+            status = (diag.OK, f'SCHED_FIFO priority {priority}')
+            node.get_logger().info(f'real-time scheduling: SCHED_FIFO priority {priority}')
+        else:
+            status = (diag.WARN, f'normal scheduling ({why})')
             node.get_logger().warning(f'thread_priority {priority}: {why}; normal scheduling')
     tasks = getattr(node, 'diagnostics', None)
     if isinstance(tasks, diag.Diagnostics):
