@@ -93,13 +93,15 @@ def ripple(t: np.ndarray, effort: np.ndarray, period: float):
 
 def _one(job):
     out, index, seed, overrides = job
+    run_dir = os.path.join(out, f'case{index}_seed{seed}')
     if PLAIN_ADC in overrides:
-        path = plain_adc_file(out)
+        # one file per run: two workers writing one shared file raced (a half-written file)
+        os.makedirs(run_dir, exist_ok=True)
+        path = plain_adc_file(run_dir)
         overrides = [o for o in overrides if o != PLAIN_ADC] + [
             f'pybullet_sim.actuator_file={path}', f'vdc_controller.actuator_file={path}']
     overrides = overrides + [f'pybullet_sim.noise_seed={seed}',
                              f'pybullet_sim.localization_seed={seed}']
-    run_dir = os.path.join(out, f'case{index}_seed{seed}')
     m = run_batch(run_dir, overrides, figures=False)
     t, e = wheel_efforts(os.path.join(run_dir, 'bag'))
     t = t - t[0]

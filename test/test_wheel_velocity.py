@@ -30,15 +30,19 @@ def torque(t):
 
 
 def run(observer, seconds=3.0, disturbance=0.0, quantise=True, seed=0, period=0.015,
-        friction=True, torque=torque):
-    """Return (times, true rates, estimated rates, count-differenced rates) at the samples."""
+        friction=True, torque=torque, drive=lambda u, v: u):
+    """
+    Return (times, true rates, estimated rates, count-differenced rates) at the samples.
+
+    ``drive(u, v)``: the torque the drives deliver for the commands u at the rates v.
+    """
     rng = np.random.default_rng(seed)
     h = 1e-4
     inv = np.linalg.inv(MASS)
     viscous, coulomb = (VISCOUS, COULOMB) if friction else (0.0, 0.0)
 
     def accel(v, u):
-        return inv @ (u - viscous * v - coulomb * np.tanh(v / EPS) + disturbance)
+        return inv @ (drive(u, v) - viscous * v - coulomb * np.tanh(v / EPS) + disturbance)
 
     q, v, t = np.zeros(2), np.zeros(2), 0.0
     next_sample, next_command = 0.0, 0.0
@@ -111,6 +115,39 @@ def test_with_the_friction_it_knows_the_estimate_stays_close():
     assert knows < 0.01 and knows < ignores / 20, (knows, ignores)   # friction held over dt
 
 
+def test_a_braking_wheel_is_modelled_with_its_gearbox_load_friction():
+    """
+    The package's wheel drive: k_c = k_t (1 - mu), so g = u driving, 1.67 u braking (mu 0.25).
+
+    The wheels turn forward throughout; every 0.4 s they brake for 0.08 s. The plant delivers
+    r (u - mu |u| tanh(v / eps)) (the sign of v as the observer smooths it, so that only the
+    load term differs between the two observers).
+    """
+    mu, ratio = 0.25, 1.0 / 0.75
+
+    def drive(u, v):
+        return ratio * (u - mu * np.abs(u) * np.tanh(v / EPS))
+
+    def brake(t):
+        return np.full(2, 0.08 if t < 1.0 or (t - 1.0) % 0.4 < 0.32 else -0.06)
+
+    def worst(observer):
+        t, true, est, _ = run(observer, quantise=False, torque=brake, drive=drive)
+        assert np.all(true[t > 0.2] > 0.5)          # forward: the brake is a brake
+        return np.max(np.abs(est - true)[t > 0.02])
+
+    knows = worst(WheelVelocityObserver(np.linalg.inv(MASS), 8.0, 0.1, [VISCOUS] * 2,
+                                        [COULOMB] * 2, EPS, drive_ratio=[ratio] * 2,
+                                        load_friction=[mu] * 2))
+    ignores = worst(WheelVelocityObserver(np.linalg.inv(MASS), 8.0, 0.1, [VISCOUS] * 2,
+                                          [COULOMB] * 2, EPS))
+    assert knows < 0.03 and knows < ignores / 10, (knows, ignores)     # 0.020 / 0.285
+    obs = WheelVelocityObserver(np.eye(2), 8.0, 0.1, drive_ratio=[ratio] * 2,
+                                load_friction=[mu] * 2)
+    g = obs.delivered([0.3, -0.3], [1.0, 1.0])               # driving, braking
+    assert g == pytest.approx([0.3, -0.3 * 1.25 / 0.75])
+
+
 def test_a_wrong_model_and_a_constant_disturbance_leave_no_steady_error():
     # W 40 % too large and 0.03 N m nobody modelled, constant torques: the error must vanish
     obs = WheelVelocityObserver(1.4 * np.linalg.inv(MASS), 8.0, 0.1)
@@ -144,12 +181,23 @@ def test_invalid_settings_are_refused(mobility, bandwidth, gap):
         WheelVelocityObserver(mobility, bandwidth, gap)
 
 
+@pytest.mark.parametrize('ratio, mu', [([0.0, 1.0], [0.0, 0.0]), ([1.0], [0.0, 0.0]),
+                                       ([1.0, 1.0], [1.0, 0.0]), ([1.0, math.nan], [0.0, 0.0]),
+                                       ([1.0, 1.0], [-0.1, 0.0])])
+def test_invalid_drive_models_are_refused(ratio, mu):
+    with pytest.raises(ValueError, match='drive_ratio'):
+        WheelVelocityObserver(np.eye(2), 8.0, 0.1, drive_ratio=ratio, load_friction=mu)
+
+
 def test_the_controller_uses_it_for_the_wheels_only():
     values = resolve('vdc_controller', [])
     assert values['wheel_velocity_bandwidth'] > 0.0
     loop = build_loop(values).loop
     w = loop.wheel_observer.mobility
     assert w.shape == (2, 2) and np.allclose(w, w.T) and np.all(np.linalg.eigvalsh(w) > 0)
+    # the drive model from the actuator file: k_t / k_c = 0.555 / 0.41625, mu = 0.25
+    assert loop.wheel_observer.drive_ratio == pytest.approx([0.555 / 0.41625] * 2)
+    assert loop.wheel_observer.load_friction == pytest.approx([0.25] * 2)
     names = loop.names
     for k, stamp in enumerate((1.0, 1.01, 1.02)):
         loop.set_joint_state(names, [0.001 * k] * 5, [5.0] * 5, [], stamp, stamp)

@@ -24,8 +24,27 @@ nodes turn them into a :class:`ParameterError` naming that parameter.
 from typing import Optional, Sequence
 
 
+def _rebuild(cls: type, args: tuple, state: dict) -> 'VdcMmError':
+    """Return an error of ``cls`` with ``args`` and attributes ``state``, without __init__."""
+    err = cls.__new__(cls)
+    err.args = args
+    err.__dict__.update(state)
+    return err
+
+
 class VdcMmError(Exception):
-    """Base class of every error the package raises on purpose."""
+    """
+    Base class of every error the package raises on purpose.
+
+    Picklable whatever a subclass's constructor takes (its message and attributes are kept), so
+    that an error raised in a worker process (a process pool, a Dask worker) reaches the caller
+    as itself: the default pickling calls ``cls(*args)`` with the formatted message, which a
+    constructor such as ``ParameterError(name, reason)`` refuses, and the pool then breaks.
+    """
+
+    def __reduce__(self):
+        """Rebuild from the message and the attributes (see the class docstring)."""
+        return _rebuild, (type(self), self.args, dict(self.__dict__))
 
 
 class ConfigurationError(VdcMmError, ValueError):

@@ -118,7 +118,8 @@ def wheel_observer(values: dict, nominal: RobotModel) -> Optional[WheelVelocityO
     Its W is the wheel block of the inverse of the nominal model's joint-space mass matrix with
     the armature, M = S^T M_rb S + diag(J_m), at the arm posture q = 0 clipped to the limits;
     its friction is the nominal actuators' viscous and Coulomb columns, with VDC's tanh width
-    (``friction_eps``);
+    (``friction_eps``), and its drive torque g(u, v) the nominal actuator models' (k_t / k_c
+    and the load-dependent friction mu; g = u for a joint without a model);
     a sample further than the wheels' velocity limits allow re-initialises it.
     """
     bandwidth = values['wheel_velocity_bandwidth']
@@ -130,9 +131,12 @@ def wheel_observer(values: dict, nominal: RobotModel) -> Optional[WheelVelocityO
     theta = np.array([nominal.actuator_theta(k) for k in range(n)])    # [J_m, f_v, f_c, f_0]
     mass, _ = nominal.reduced_dynamics(q0, np.zeros(n))
     mass = mass + np.diag(theta[:, 0])
-    return WheelVelocityObserver(np.linalg.inv(mass)[:nw, :nw], bandwidth,
-                                 values['input_timeout'], theta[:nw, 1], theta[:nw, 2],
-                                 values['friction_eps'], nominal.velocity_limits[:nw])
+    drives = [(nominal.actuators or {}).get(name) for name in nominal.joint_names[:nw]]
+    return WheelVelocityObserver(
+        np.linalg.inv(mass)[:nw, :nw], bandwidth, values['input_timeout'], theta[:nw, 1],
+        theta[:nw, 2], values['friction_eps'], nominal.velocity_limits[:nw],
+        [d.torque_constant / d.command_torque_constant if d else 1.0 for d in drives],
+        [d.load_friction if d else 0.0 for d in drives])
 
 
 def effort_limits(values: dict, model: RobotModel) -> np.ndarray:

@@ -12,16 +12,27 @@ it the velocity follows the command without lag, and the measurement only has to
 the model misses (friction, the arm's reaction, model error), which is slow.
 
 Per wheel j, state x = [q, v, d] (angle [rad], rate [rad/s], unmodelled acceleration
-[rad/s^2]), input a_j = (W u)_j with u the wheel torques in force [N m] and W the wheel block of
-the nominal model's inverse mass matrix [1/(kg m^2)] (armature included, the arm free to move;
-taken at one posture, what the posture changes goes into d). Between two samples dt apart::
+[rad/s^2]), input a_j = (W (g(u, v) - f(v)))_j with u the wheel torques in force [N m] and W
+the wheel block of the nominal model's inverse mass matrix [1/(kg m^2)] (armature included, the
+arm free to move; taken at one posture, what the posture changes goes into d). g is the torque
+the drive delivers for a command u, its gearbox's load-dependent friction included::
+
+    g(u, v) = r (u - mu |u| tanh(v / eps))
+
+(r = k_t / k_c: the motor torque per commanded torque, the drive's current being u / k_c; mu:
+the load-dependent friction mu |tau_m| that opposes the motion, docs/actuators.md). With the
+package's wheel drives (k_c = k_t (1 - mu), mu = 0.25) g = u while driving (u v > 0) and
+g = u (1 + mu) / (1 - mu) = 1.67 u while braking: the observer that took g = u braked a turning
+wheel 40 % too weakly, the error a slow observer could not follow. f(v) = f_v v + f_c
+tanh(v / eps) is the rest of the friction. Between two samples dt apart::
 
     x- = F x + b,   F = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]
     x  = x- + L (y - q-)          (y: the sampled angle)
 
 b: what the torques in force add over the interval, integrated exactly (the commands are held
 between the controller's steps: b = [sum a_k ((t - s_k)^2 - (t - e_k)^2) / 2, sum a_k (e_k -
-s_k), 0] over the commands a_k held from s_k to e_k within the interval ending at t),
+s_k), 0] over the commands a_k = W g(u_k, v) held from s_k to e_k within the interval ending
+at t, v and f(v) at the interval's start),
 with L placing the three eigenvalues of (I - L [1 0 0]) F at z = exp(-w dt): the estimation
 error decays like a triple pole at -w [rad/s] (``bandwidth``) whatever the sample spacing
 (Ackermann's formula, cached per dt). A constant d (a constant model error) leaves no steady
@@ -69,15 +80,19 @@ class WheelVelocityObserver:
 
     def __init__(self, mobility: np.ndarray, bandwidth: float, max_gap: float,
                  viscous: Sequence[float] = (), coulomb: Sequence[float] = (),
-                 friction_eps: float = 0.3, velocity_limit: Sequence[float] = ()) -> None:
+                 friction_eps: float = 0.3, velocity_limit: Sequence[float] = (),
+                 drive_ratio: Sequence[float] = (), load_friction: Sequence[float] = ()) -> None:
         """
         Set up the observer of ``mobility``'s wheels, none of them sampled yet.
 
         ``mobility``: W (n x n) [1/(kg m^2)]; ``bandwidth`` w > 0 [rad/s]; ``max_gap`` [s];
         ``viscous`` [N m s/rad], ``coulomb`` [N m], ``friction_eps`` [rad/s]: the friction it
-        models (none by default); ``velocity_limit`` [rad/s] per wheel (none by default).
+        models (none by default); ``velocity_limit`` [rad/s] per wheel (none by default);
+        ``drive_ratio`` r = k_t / k_c [-] and ``load_friction`` mu [-] per wheel: the drive's
+        torque g(u, v) (1 and 0 by default: g = u).
 
-        Raises ValueError for a W that is not square and finite or a non-positive w or gap.
+        Raises ValueError for a W that is not square and finite, a non-positive w or gap, or a
+        drive ratio or load friction that is not finite with r > 0 and 0 <= mu < 1.
         """
         w = np.asarray(mobility, dtype=float)
         if w.ndim != 2 or w.shape[0] != w.shape[1] or not np.all(np.isfinite(w)):
@@ -93,6 +108,18 @@ class WheelVelocityObserver:
         self.friction_eps = float(friction_eps)
         self.velocity_limit = (np.full(self.n, math.inf) if not len(velocity_limit)
                                else np.asarray(velocity_limit, dtype=float))
+        ratio = [1.0] * self.n if not len(drive_ratio) else [float(r) for r in drive_ratio]
+        mu = [0.0] * self.n if not len(load_friction) else [float(m) for m in load_friction]
+        if (len(ratio) != self.n or len(mu) != self.n
+                or not all(math.isfinite(r) and r > 0.0 for r in ratio)
+                or not all(0.0 <= m < 1.0 for m in mu)):
+            raise ValueError(f'drive_ratio must be > 0 and load_friction in [0, 1), one per '
+                             f'wheel, got {ratio!r} and {mu!r}')
+        self.drive_ratio = ratio
+        self.load_friction = mu
+        self._wr = (w * np.array(ratio)).tolist()          # W_ji r_i
+        self._wrm = (w * np.array(ratio) * np.array(mu)).tolist()   # W_ji r_i mu_i
+        self._loaded = any(m > 0.0 for m in mu)
         self.bandwidth = float(bandwidth)
         self.max_gap = float(max_gap)
         self._gains: Dict[float, List[float]] = {}
@@ -103,34 +130,46 @@ class WheelVelocityObserver:
         self._x = [[0.0, 0.0, 0.0] for _ in range(self.n)]
         self._t = [-math.inf] * self.n
         self._cmd_t: List[float] = []
-        self._cmd_a: List[List[float]] = []
+        self._cmd_a: List[tuple] = []
 
     def command(self, t: float, torque: Sequence[float]) -> None:
         """Record the wheel torques [N m] commanded at loop time ``t`` [s]."""
         if self._cmd_t and t < self._cmd_t[-1]:
             self._cmd_t.clear()            # the clock went back: a new run
             self._cmd_a.clear()
+        u = [float(x) for x in torque]
+        lin = [sum(w * x for w, x in zip(row, u)) for row in self._wr]
+        load = ([[w * abs(x) for w, x in zip(row, u)] for row in self._wrm]
+                if self._loaded else None)
         self._cmd_t.append(float(t))
-        self._cmd_a.append((self.mobility @ np.asarray(torque, dtype=float)).tolist())
+        self._cmd_a.append((lin, load))        # a = lin - load s = W g(u, v), s = tanh(v/eps)
         if len(self._cmd_t) > HISTORY:
             del self._cmd_t[0]
             del self._cmd_a[0]
 
-    def _input(self, t0: float, t1: float, j: int) -> Tuple[float, float]:
+    def delivered(self, torque: Sequence[float], sign: Sequence[float]) -> List[float]:
+        """Return g = r (u - mu |u| s) [N m] per wheel for commands u and s = tanh(v / eps)."""
+        return [r * (u - m * abs(u) * sv)
+                for u, sv, r, m in zip(torque, sign, self.drive_ratio, self.load_friction)]
+
+    def _input(self, t0: float, t1: float, j: int, sign: Sequence[float]) -> Tuple[float, float]:
         """
         Return what the commands in force over [t0, t1] add to wheel j's (angle, rate).
 
-        The commands are held from their times on (zero before the first one): with a_k over
-        [s_k, e_k], dq = sum a_k ((t1 - s_k)^2 - (t1 - e_k)^2) / 2, dv = sum a_k (e_k - s_k).
+        The commands are held from their times on (zero before the first one): with a_k =
+        (W g(u_k))_j over [s_k, e_k] (``sign``: tanh(v / eps) of every wheel, for g),
+        dq = sum a_k ((t1 - s_k)^2 - (t1 - e_k)^2) / 2, dv = sum a_k (e_k - s_k).
         """
-        times, acc = self._cmd_t, self._cmd_a
+        times, cmds = self._cmd_t, self._cmd_a
         k = bisect.bisect_right(times, t0) - 1
         dq = dv = 0.0
         start = t0
         while start < t1:
             end = times[k + 1] if k + 1 < len(times) and times[k + 1] < t1 else t1
             if k >= 0:
-                a = acc[k][j]
+                lin, load = cmds[k]
+                a = lin[j] if load is None else lin[j] - sum(
+                    c * sv for c, sv in zip(load[j], sign))
                 dq += 0.5 * a * ((t1 - start) ** 2 - (t1 - end) ** 2)
                 dv += a * (end - start)
             start = end
@@ -156,10 +195,10 @@ class WheelVelocityObserver:
         if not 0.0 < dt <= self.max_gap:
             x[0], x[1], x[2] = position, velocity, 0.0
             return velocity
-        dq, dv = self._input(stamp - dt, stamp, j)
         v_all = np.array([xk[1] for xk in self._x])
-        fric = self.mobility[j] @ (self.viscous * v_all
-                                   + self.coulomb * np.tanh(v_all / self.friction_eps))
+        sign = np.tanh(v_all / self.friction_eps)
+        dq, dv = self._input(stamp - dt, stamp, j, sign.tolist())
+        fric = self.mobility[j] @ (self.viscous * v_all + self.coulomb * sign)
         dq -= 0.5 * dt * dt * fric
         dv -= dt * fric
         q = x[0] + dt * (x[1] + 0.5 * dt * x[2]) + dq
