@@ -142,10 +142,6 @@ def test_a_braking_wheel_is_modelled_with_its_gearbox_load_friction():
     ignores = worst(WheelVelocityObserver(np.linalg.inv(MASS), 8.0, 0.1, [VISCOUS] * 2,
                                           [COULOMB] * 2, EPS))
     assert knows < 0.03 and knows < ignores / 10, (knows, ignores)     # 0.020 / 0.285
-    obs = WheelVelocityObserver(np.eye(2), 8.0, 0.1, drive_ratio=[ratio] * 2,
-                                load_friction=[mu] * 2)
-    g = obs.delivered([0.3, -0.3], [1.0, 1.0])               # driving, braking
-    assert g == pytest.approx([0.3, -0.3 * 1.25 / 0.75])
 
 
 def test_a_wrong_model_and_a_constant_disturbance_leave_no_steady_error():

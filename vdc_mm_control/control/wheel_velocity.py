@@ -147,11 +147,6 @@ class WheelVelocityObserver:
             del self._cmd_t[0]
             del self._cmd_a[0]
 
-    def delivered(self, torque: Sequence[float], sign: Sequence[float]) -> List[float]:
-        """Return g = r (u - mu |u| s) [N m] per wheel for commands u and s = tanh(v / eps)."""
-        return [r * (u - m * abs(u) * sv)
-                for u, sv, r, m in zip(torque, sign, self.drive_ratio, self.load_friction)]
-
     def _input(self, t0: float, t1: float, j: int, sign: Sequence[float]) -> Tuple[float, float]:
         """
         Return what the commands in force over [t0, t1] add to wheel j's (angle, rate).
