@@ -342,6 +342,18 @@ def test_a_delivered_sample_is_the_true_state_state_latency_earlier_on_its_grid(
         s = loop.step(feedback(s, k))
 
 
+def test_control_instants_are_the_whole_periods_also_when_stepped_in_ticks():
+    plant = DoubleIntegrator()
+    loop = make_loop(plant)                  # 15 ms = 15 physics steps of 1 ms
+    assert loop.substeps == round(0.015 / DT) and loop.at_control_instant
+    seen = []
+    for _ in range(9):                       # the real-time simulator: 5-step ticks
+        loop.step([0.0] * 5, steps=5)
+        seen.append((loop.physics_steps, loop.at_control_instant))
+    assert [n for n, _ in seen] == list(range(5, 50, 5))
+    assert [n for n, ok in seen if ok] == [15, 30, 45]
+
+
 def test_step_response_seen_by_the_controller_is_the_closed_form_shifted_by_both_latencies():
     # One command step on arm_joint_2 at control instant k0; from rest, q = a (t - t_e)^2 / 2
     # from t_e = (k0 K + Lc) dt on; the controller sees it at the sample instant s.

@@ -242,8 +242,7 @@ class PybulletSim(Node):
         truth only at the control instants, as in lockstep (every node on sim time takes each
         /clock: at every 5 ms tick that cost the stack a further tenth of a core).
         """
-        loop = self.robot.loop
-        skip = (set() if loop.physics_steps % loop.substeps == 0 else
+        skip = (set() if self.robot.loop.at_control_instant else
                 {'/clock', '/ground_truth/odom', '/ground_truth/end_effector'})
         for g, t in s.sample_times.items():
             if self._published_samples.get(g) == t:

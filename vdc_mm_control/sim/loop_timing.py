@@ -599,6 +599,11 @@ class TimedLoop:
         """Return the number of physics steps run so far."""
         return self._step
 
+    @property
+    def at_control_instant(self) -> bool:
+        """Return whether the current publish instant is a control instant (whole periods)."""
+        return self._step % self.substeps == 0
+
     def state(self) -> LoopState:
         """Return the state published at the current control instant."""
         return self._state
