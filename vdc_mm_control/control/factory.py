@@ -131,7 +131,7 @@ def wheel_observer(values: dict, nominal: RobotModel) -> Optional[WheelVelocityO
     theta = np.array([nominal.actuator_theta(k) for k in range(n)])    # [J_m, f_v, f_c, f_0]
     mass, _ = nominal.reduced_dynamics(q0, np.zeros(n))
     mass = mass + np.diag(theta[:, 0])
-    drives = [(nominal.actuators or {}).get(name) for name in nominal.joint_names[:nw]]
+    drives = [nominal.actuators.get(name) for name in nominal.joint_names[:nw]]
     return WheelVelocityObserver(
         np.linalg.inv(mass)[:nw, :nw], bandwidth, values['input_timeout'], theta[:nw, 1],
         theta[:nw, 2], values['friction_eps'], nominal.velocity_limits[:nw],

@@ -1,5 +1,6 @@
 # Parameters every node has: `executor` and `thread_priority` are declared by run_node
-# (ros_common/node_main.py), the others by rclpy itself; they are listed here so that parameter files are checked for them too.
+# (ros_common/node_main.py), the others by rclpy itself; they are listed here so that parameter
+# files are checked for them too.
 common:
   executor:
     type: string
