@@ -110,12 +110,14 @@ vdc_controller:
     # adaptation freezes while a joint is this close to a position limit [rad or m]
     limit_margin: 0.02
     # carry each joint's sample to the control instant with its sampled velocity, q + qd age,
-    # the age clipped to [0, one control period] (the drivers sample at their own rates)
+    # the age clipped to [0, one control period] (the drivers sample at their own rates);
+    # with the wheel velocity observer the wheels' rates too, by its model with the torques
+    # in force
     predict_states: true
     # the wheel velocities the controller uses: 0 = the drivers' (differentiated encoder
     # counts); > 0 = a model-based observer on the wheel angles and the commanded torques
     # whose error decays at this rate [rad/s] (docs/vdc_controller.md, "Wheel velocity")
-    wheel_velocity_bandwidth: 15.0
+    wheel_velocity_bandwidth: 10.0
     # correct the references with the world pose on /localization/odom when it comes
     # (docs/vdc_controller.md)
     world_correction: true

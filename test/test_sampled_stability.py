@@ -261,8 +261,9 @@ def _run_mobile(model, ctrl, observer, q0, timing, period, duration, kick):
     Run the node's loop on a mobile robot: wheel velocities from ``observer`` (or sampled).
 
     Every joint slides at SLIDE_VELOCITY from q0 + kick (the platform rolls); each joint's
-    sample is carried to the control instant with the velocity the controller uses, as the
-    ControlLoop does (predict_states). Returns (times, true joint positions).
+    sample is carried to the control instant with its sampled velocity, the wheels' rates by the
+    observer's model, as the ControlLoop does (predict_states). Returns (times, true joint
+    positions).
     """
     n, nw = model.n_joints, model.n_wheels
     v0 = np.full(n, SLIDE_VELOCITY)
@@ -284,8 +285,10 @@ def _run_mobile(model, ctrl, observer, q0, timing, period, duration, kick):
                 fused = st['wheel']
             vel[:nw] = [observer.estimate(j)[1] for j in range(nw)]
         age = np.array([t - st['wheel']] * nw + [t - st['arm']] * (n - nw))
-        tau = ctrl.update(np.asarray(state.position) + vel * age, vel,
-                          np.asarray(q0) + v0 * t, v0, np.zeros(n), period)
+        pos = np.asarray(state.position) + vel * age
+        if observer is not None:
+            vel[:nw] = [observer.predict(j, t) for j in range(nw)]
+        tau = ctrl.update(pos, vel, np.asarray(q0) + v0 * t, v0, np.zeros(n), period)
         if observer is not None:
             observer.command(t, tau[:nw])
         state = loop.step(tau)

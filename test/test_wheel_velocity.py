@@ -30,11 +30,13 @@ def torque(t):
 
 
 def run(observer, seconds=3.0, disturbance=0.0, quantise=True, seed=0, period=0.015,
-        friction=True, torque=torque, drive=lambda u, v: u):
+        friction=True, torque=torque, drive=lambda u, v: u, steps=None):
     """
     Return (times, true rates, estimated rates, count-differenced rates) at the samples.
 
     ``drive(u, v)``: the torque the drives deliver for the commands u at the rates v.
+    ``steps``: a list to append (t, true rates, predicted rates, last estimates) to at each
+    command instant, before the command (as the controller's loop asks at its step).
     """
     rng = np.random.default_rng(seed)
     h = 1e-4
@@ -51,6 +53,9 @@ def run(observer, seconds=3.0, disturbance=0.0, quantise=True, seed=0, period=0.
     out = []
     while t < seconds:
         if t >= next_command - 1e-12:      # the controller's loop: a command every period
+            if steps is not None:
+                steps.append((t, v.copy(), [observer.predict(j, t) for j in range(2)],
+                              [observer.estimate(j)[1] for j in range(2)]))
             u = torque(t)
             observer.command(t, u)
             next_command += period
@@ -144,6 +149,45 @@ def test_a_braking_wheel_is_modelled_with_its_gearbox_load_friction():
     assert knows < 0.03 and knows < ignores / 10, (knows, ignores)     # 0.020 / 0.285
 
 
+def _at_steps(observer, **kwargs):
+    """Return (times, true rates, predictions, sample estimates) at the command instants."""
+    steps = []
+    run(observer, steps=steps, **kwargs)
+    return (np.array([s[0] for s in steps]), *(np.array([s[k] for s in steps])
+                                               for k in (1, 2, 3)))
+
+
+def test_the_prediction_carries_the_rate_to_the_step_exactly_when_the_model_is_right():
+    # samples every 10 +- 2 ms, steps every 15 ms: the sample is 0-12 ms old at a step, and the
+    # torques change the rate meanwhile; carried with the commands in force, no error is left
+    obs = WheelVelocityObserver(np.linalg.inv(MASS), 8.0, 0.1)
+    t, true, pred, sampled = _at_steps(obs, quantise=False, friction=False)
+    late = t > 0.05
+    assert np.max(np.abs(pred - true)[late]) < 1e-9, np.max(np.abs(pred - true)[late])
+    assert np.max(np.abs(sampled - true)[late]) > 1e-3      # the sample's rate is not the step's
+
+
+def test_the_prediction_is_closer_to_the_step_than_the_sample_on_a_quantised_plant():
+    obs = WheelVelocityObserver(np.linalg.inv(MASS), 8.0, 0.1, [VISCOUS] * 2, [COULOMB] * 2,
+                                EPS)
+    t, true, pred, sampled = _at_steps(obs, seed=3)
+    late = t > 0.5
+    rms_pred = np.sqrt(np.mean((pred - true)[late] ** 2))
+    rms_sampled = np.sqrt(np.mean((sampled - true)[late] ** 2))
+    assert rms_pred < 0.5 * rms_sampled, (rms_pred, rms_sampled)
+
+
+def test_the_prediction_is_the_estimate_before_a_sample_or_beyond_the_gap():
+    obs = WheelVelocityObserver(np.eye(2), 8.0, 0.1)
+    assert obs.predict(0, 1.0) == 0.0                    # never sampled
+    obs.update(0, 1.0, 0.5, 0.7)
+    obs.command(1.0, [2.0, 0.0])
+    assert obs.predict(0, 1.0) == 0.7                    # at the sample itself
+    assert obs.predict(0, 0.99) == 0.7                   # before it
+    assert obs.predict(0, 1.2) == 0.7                    # beyond max_gap: not carried
+    assert obs.predict(0, 1.05) == pytest.approx(0.7 + 2.0 * 0.05)      # W u dt
+
+
 def test_a_wrong_model_and_a_constant_disturbance_leave_no_steady_error():
     # W 40 % too large and 0.03 N m nobody modelled, constant torques: the error must vanish
     obs = WheelVelocityObserver(1.4 * np.linalg.inv(MASS), 8.0, 0.1)
@@ -202,3 +246,25 @@ def test_the_controller_uses_it_for_the_wheels_only():
     assert np.all(raw > 0.1), loop.states.velocity
     off = build_loop(dict(values, wheel_velocity_bandwidth=0.0)).loop
     assert off.wheel_observer is None
+
+
+def test_the_loop_acts_on_the_rate_carried_to_its_step():
+    """predict_states: the wheels' rates at a step are the observer's prediction (holding here)."""
+    values = resolve('vdc_controller', [])
+    out = {}
+    for predict in (True, False):
+        loop = build_loop(dict(values, predict_states=predict)).loop
+        obs = loop.wheel_observer
+        names = loop.names
+        for k in range(20):                     # rolling at 5 rad/s, a wheel torque in force
+            t = 1.0 + 0.01 * k
+            obs.command(t, [0.05, 0.05])
+            loop.set_joint_state(names, [0.05 * k] * 2 + [0.0] * 3, [5.0] * 5, [], t, t)
+        step = 1.19 + 0.008                     # 8 ms after the last sample
+        out[predict] = (loop.step(step, step), [obs.predict(j, step) for j in range(2)],
+                        [obs.estimate(j)[1] for j in range(2)])
+    res, pred, sampled = out[True]
+    assert pred != pytest.approx(sampled, abs=1e-6)          # the torque changed the rate
+    np.testing.assert_allclose(res.qd[:2], pred, atol=1e-12)
+    np.testing.assert_allclose(out[False][0].qd[:2], out[False][2], atol=1e-12)
+    np.testing.assert_allclose(res.qd[2:], 5.0)             # the arm's: as sampled

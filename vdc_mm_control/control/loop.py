@@ -26,7 +26,8 @@ an effort limit; the projection keeps the estimates in their bounds in any case.
 
 The wheels' velocities are, with a :class:`~vdc_mm_control.control.wheel_velocity.
 WheelVelocityObserver` (``wheel_observer``), its estimates from the sampled angles and the
-torques this loop commanded, not the drivers' differentiated counts.
+torques this loop commanded, not the drivers' differentiated counts; with ``predict_states``
+carried to the step's time by the observer's model.
 
 A joint state stamped earlier than the previous one of the same joint means that its source
 restarted (a new simulation, a rebooted driver), and so does the loop's clock jumping back
@@ -91,7 +92,10 @@ class LoopSettings:
     loop's clock (a ROS clock that lags the drivers' stamps, e.g. /clock under load) is used
     as it is; carried back it would add that lag to the loop's delay. Never further than one
     period: the prediction acts as extra velocity feedback, lambda (t - t_s) times the velocity
-    gain, at most lambda T (0.23 for the shipped arm gains).
+    gain, at most lambda T (0.23 for the shipped arm gains). With a wheel observer the wheels'
+    rates are carried too, by its model with the torques in force
+    (:meth:`~vdc_mm_control.control.wheel_velocity.WheelVelocityObserver.predict`); the arm's
+    rates are the sampled ones.
     """
 
     control_period: float = 0.015
@@ -319,7 +323,14 @@ class ControlLoop:
             age = t - self.states.stamp
             fresh = np.abs(age) <= self.settings.input_timeout
             horizon = self.settings.control_period
-            q[fresh] += qd[fresh] * np.clip(age[fresh], 0.0, horizon)
+            carry = np.clip(age, 0.0, horizon)
+            q[fresh] += qd[fresh] * carry[fresh]
+            obs = self.wheel_observer
+            if obs is not None:         # the wheels' rates carried by the observer's model
+                stamps = self.states.stamp
+                for i in range(self.n_wheels):
+                    if fresh[i]:
+                        qd[i] = obs.predict(i, stamps[i] + carry[i])
         if not self.states.complete():
             return self._idle(t, Mode.WAITING, f'waiting for joint states {self.states.missing()}',
                               publish_when_idle, q, qd)

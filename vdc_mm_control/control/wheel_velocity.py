@@ -171,6 +171,23 @@ class WheelVelocityObserver:
             k += 1
         return dq, dv
 
+    def _carry(self, j: int, t0: float, t1: float) -> Tuple[float, float]:
+        """
+        Return wheel j's (angle, rate) carried by the model from its state at t0 to t1 [s].
+
+        x- = F x + b over dt = t1 - t0 (the module docstring), with the friction f(v) of every
+        wheel at its current estimate, held over the interval.
+        """
+        x = self._x[j]
+        dt = t1 - t0
+        v_all = np.array([xk[1] for xk in self._x])
+        sign = np.tanh(v_all / self.friction_eps)
+        dq, dv = self._input(t0, t1, j, sign.tolist())
+        fric = self.mobility[j] @ (self.viscous * v_all + self.coulomb * sign)
+        dq -= 0.5 * dt * dt * fric
+        dv -= dt * fric
+        return x[0] + dt * (x[1] + 0.5 * dt * x[2]) + dq, x[1] + dt * x[2] + dv
+
     def gain(self, dt: float) -> List[float]:
         """Return the observer's gain L for a sample spacing ``dt`` [s] (cached per 10 us)."""
         key = round(dt, 5)
@@ -190,14 +207,7 @@ class WheelVelocityObserver:
         if not 0.0 < dt <= self.max_gap:
             x[0], x[1], x[2] = position, velocity, 0.0
             return velocity
-        v_all = np.array([xk[1] for xk in self._x])
-        sign = np.tanh(v_all / self.friction_eps)
-        dq, dv = self._input(stamp - dt, stamp, j, sign.tolist())
-        fric = self.mobility[j] @ (self.viscous * v_all + self.coulomb * sign)
-        dq -= 0.5 * dt * dt * fric
-        dv -= dt * fric
-        q = x[0] + dt * (x[1] + 0.5 * dt * x[2]) + dq
-        v = x[1] + dt * x[2] + dv
+        q, v = self._carry(j, stamp - dt, stamp)
         r = position - q
         if abs(r) > self.velocity_limit[j] * dt:      # not a motion the wheel can make
             x[0], x[1], x[2] = position, velocity, 0.0
@@ -205,6 +215,21 @@ class WheelVelocityObserver:
         g = self.gain(dt)
         x[0], x[1], x[2] = q + g[0] * r, v + g[1] * r, x[2] + g[2] * r
         return x[1]
+
+    def predict(self, j: int, t: float) -> float:
+        """
+        Return wheel ``j``'s rate at ``t`` [s] from its last fused sample [rad/s].
+
+        The estimate carried by the model over [sample, t] with the commands in force (told with
+        :meth:`command`; the last one held to t) and the unmodelled acceleration held: the
+        velocity the controller acts on at its step, not the sample's, which is the state latency
+        plus up to a sample period old (the loop carries the position, ``predict_states``). A
+        ``t`` not after the sample, or more than ``max_gap`` after it: the estimate as it is.
+        """
+        dt = t - self._t[j]
+        if not 0.0 < dt <= self.max_gap:
+            return self._x[j][1]
+        return self._carry(j, self._t[j], t)[1]
 
     def estimate(self, j: int) -> tuple:
         """Return wheel ``j``'s (angle [rad], rate [rad/s], unmodelled acceleration [rad/s^2])."""

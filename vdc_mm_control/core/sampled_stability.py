@@ -32,7 +32,8 @@ the loop's state; at each instant a wheel sample arrives (s = n - Ls_j, s mod P_
 propagated over [s - P_j, s] with the commands in force by the instants they were computed at,
 a = W u (exactly, per physics step), its friction linearised about the slide (the slope
 f_v + f_c sech^2(v0 / eps) / eps, through W on the estimates), and corrected by q(s) with its
-gain L; the command then uses v^ (and q(s) + (n - s) h v^ when ``predict``).
+gain L; the command then uses v^ (and, when ``predict``, q(s) + (n - s) h v^ and v^ carried
+to n with the commands in force, as the controller's loop does).
 
 The loop is periodic over L control periods (L K a multiple of every P_j); its monodromy matrix
 maps the stacked plant-state history and the pending commands at n_0 to those at n_L. The loop
@@ -265,6 +266,8 @@ def monodromy(mass: np.ndarray, g: np.ndarray, d: np.ndarray, kq: np.ndarray, kv
                 x = states[s]
                 v = obs[j][1] if j < nw else x[n + j]
                 q_meas = x[j] + ((i - s) * h * v if delays.predict else 0.0)
+                if j < nw and delays.predict:
+                    v = _carried_rate(observer, j, s, i, h, big_k, commands, obs)
                 cmd += np.outer(kq[:, j], q_meas) + np.outer(kv[:, j], v)
             commands[k] = cmd
         u = np.vstack([commands[(i - lc[j]) // big_k][j] for j in cols])
@@ -274,6 +277,22 @@ def monodromy(mass: np.ndarray, g: np.ndarray, d: np.ndarray, kq: np.ndarray, kv
     rows += [commands[cycles - back] for back in range(1, pending + 1)]
     rows += [obs[j] for j in range(nw)]
     return np.vstack(rows), cycles
+
+
+def _carried_rate(observer: ObserverModel, j: int, s: int, n: int, h: float, big_k: int,
+                  commands: dict, obs: list) -> np.ndarray:
+    """
+    Return wheel j's rate row carried from its sample s to the control instant n.
+
+    v^ + (n - s) h (d^ - f) + sum of W u h over the physics steps of [s, n), u the commands held
+    by the instants they were computed at (as ``WheelVelocityObserver.predict``).
+    """
+    w = observer.mobility
+    dv = np.zeros_like(obs[j][1])
+    for m in range(s, n):
+        dv += (w[j] @ commands[m // big_k][:w.shape[0]]) * h
+    fric = sum(w[j, k] * observer.slope[k] * obs[k][1] for k in range(w.shape[0]))
+    return obs[j][1] + (n - s) * h * (obs[j][2] - fric) + dv
 
 
 def _observe(observer: ObserverModel, j: int, s: int, period: int, h: float, big_k: int,

@@ -255,10 +255,12 @@ vdc_controller:
     type: bool
     default_value: true
     description: "carry each joint's sample to the control instant with its sampled velocity, q +
-      qd age, the age clipped to [0, one control period] (the drivers sample at their own rates)"
+      qd age, the age clipped to [0, one control period] (the drivers sample at their own
+      rates); with the wheel velocity observer the wheels' rates too, by its model with the
+      torques in force"
   wheel_velocity_bandwidth:
     type: double
-    default_value: 15.0
+    default_value: 10.0
     read_only: true
     description: "the wheel velocities the controller uses: 0 = the drivers' (differentiated
       encoder counts); > 0 = a model-based observer on the wheel angles and the commanded
