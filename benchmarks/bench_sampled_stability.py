@@ -9,8 +9,9 @@ slow slide at several arm postures and the spectral radius of its monodromy matr
 (rotor armature, viscous friction; Coulomb friction has a constant sign on the slide and drops
 out; at rest the plant's stiction, which would only help, is left out), the exact model in the
 controller, adaptation off, no torque limits, no quantisation. The wheel velocities are those of
-the shipped wheel velocity observer (``wheel_velocity_bandwidth`` 15 rad/s, the nominal = exact
-model), except in the row that uses the drivers' velocities.
+the shipped wheel velocity observer (``wheel_velocity_bandwidth`` 10 rad/s, the nominal = exact
+model, its rate carried to the control step), except in the row that uses the drivers'
+velocities.
 Prints the worst posture per row and, for the seed gains, the per-joint numbers behind it; then
 the arm's delay margin: the shipped VDC gains with this robot's timing but a longer arm command
 latency (what a command that waits for a later bus cycle or tick sees), the Coulomb estimates
