@@ -40,6 +40,11 @@ error; a d that changes at a rate d' leaves one of about 3 d' / w^2 [rad/s]. Com
 the loop's clock, samples the drivers' stamps (both ROS time); the command latency to the
 actuator (a few ms) is not modelled.
 
+At a control step the estimate of the last sample is already the state latency plus up to a
+sample period old; :meth:`WheelVelocityObserver.predict` carries its rate to the step with the
+same model (x- = F x + b over [sample, step], the last command held), which is what the loop
+acts on (``predict_states``).
+
 The first sample of a wheel, one after a gap longer than ``max_gap``, one not after the previous
 sample, and one further from the prediction than the wheel can turn in the interval at its
 ``velocity_limit`` (a re-based angle, a glitch: not motion) re-initialise it: q = y, v = the
