@@ -111,6 +111,9 @@ class WheelVelocityObserver:
         self.viscous = np.zeros(self.n) if not len(viscous) else np.asarray(viscous, float)
         self.coulomb = np.zeros(self.n) if not len(coulomb) else np.asarray(coulomb, float)
         self.friction_eps = float(friction_eps)
+        self._w = w.tolist()                       # the hot path's copies, plain floats
+        self._fv = self.viscous.tolist()
+        self._fc = self.coulomb.tolist()
         self.velocity_limit = (np.full(self.n, math.inf) if not len(velocity_limit)
                                else np.asarray(velocity_limit, dtype=float))
         ratio = [1.0] * self.n if not len(drive_ratio) else [float(r) for r in drive_ratio]
@@ -185,10 +188,12 @@ class WheelVelocityObserver:
         """
         x = self._x[j]
         dt = t1 - t0
-        v_all = np.array([xk[1] for xk in self._x])
-        sign = np.tanh(v_all / self.friction_eps)
-        dq, dv = self._input(t0, t1, j, sign.tolist())
-        fric = self.mobility[j] @ (self.viscous * v_all + self.coulomb * sign)
+        eps = self.friction_eps
+        v_all = [xk[1] for xk in self._x]
+        sign = [math.tanh(v / eps) for v in v_all]
+        dq, dv = self._input(t0, t1, j, sign)
+        fric = sum(w * (fv * v + fc * sv) for w, fv, v, fc, sv in
+                   zip(self._w[j], self._fv, v_all, self._fc, sign))
         dq -= 0.5 * dt * dt * fric
         dv -= dt * fric
         return x[0] + dt * (x[1] + 0.5 * dt * x[2]) + dq, x[1] + dt * x[2] + dv
