@@ -3,9 +3,10 @@ Wheel torque ripple at speed in the main job: peak-to-peak around the trend, % o
 
 The seed scenario in the in-process batch runner (the DDS stack's run bit for bit) on the
 faithful plant (actuator models, this robot's loop timing, the degraded world pose), with the
-shipped controller, with the MCU's plain current reading instead of the PWM-dithered mean of 4
-conversions, with the drivers' wheel velocity instead of the observer's, and with the sensors,
-the world correction and the adaptation switched off one at a time.
+shipped controller, without its adaptation dead zone, with the MCU's plain current reading
+instead of the PWM-dithered mean of 4 conversions, with the drivers' wheel velocity instead of
+the observer's, and with the sensors, the world correction and the adaptation switched off one
+at a time.
 The wheel efforts the controller commanded (``/vdc_controller/commanded_efforts``) over the
 window 19-32 s of simulated time (the platform at full speed): p2p = the peak-to-peak of
 effort - its 1 s moving mean, per wheel (the larger of the two), against the mean of |effort|.
@@ -37,6 +38,9 @@ SEEDS = (0, 1, 2, 3)
 PLAIN_ADC = 'PLAIN_ADC'
 CASES = {
     'shipped: quantised sensors, wheel velocity observer, world correction on': [],
+    'no adaptation dead zone (adaptation_dead_zone [0, 0], wheel_adaptation_dead_zone 0)':
+        ['vdc_controller.adaptation_dead_zone=[0.0, 0.0]',
+         'vdc_controller.wheel_adaptation_dead_zone=0.0'],
     "the MCU's plain current reading (one conversion, no PWM dither: a dead band of one ADC "
     'step)': [PLAIN_ADC],
     "the drivers' wheel velocity (wheel_velocity_bandwidth 0)":

@@ -72,6 +72,20 @@ vdc_controller:
     adaptation_rate: [0.1]
     # rho of the actuator parameters [J_m, f_v, f_c, f_0]: 1 or 4 values; [] = from gain_set
     actuator_adaptation_rate: []
+    # dead zone of the bodies' adaptation [linear m/s, angular rad/s], both > 0, or [] for
+    # none: a body's update is scaled by max(0, 1 - 1 / |(e / d_v, u / d_w)|), e/u the
+    # linear/angular part of its velocity error V_r - V, so the sensor noise alone does not
+    # move its estimates; set it just above that noise (the seed: one MX-64 velocity step,
+    # 0.024 rad/s; docs/vdc_core.md, "Adaptation dead zone")
+    adaptation_dead_zone: [0.01, 0.03]
+    # dead zone of the wheel actuators' adaptation [rad/s]: the update acts on qd_r - qd less
+    # this much, and not at all below it; 0 = none (the seed: 2.5 standard deviations of the
+    # wheel velocity error at speed, 0.004 rad/s)
+    wheel_adaptation_dead_zone: 0.01
+    # dead zone of the arm actuators' adaptation [rad/s or m/s], as
+    # wheel_adaptation_dead_zone; 0 = none (the seed's arm actuators adapt on every error:
+    # their integral action holds the tool against the MX-64's friction)
+    arm_adaptation_dead_zone: 0.0
     # adapt the parameter estimates
     adaptation_enabled: true
     # relative half-width of the estimate bounds: the estimates stay within nominal x [0.5,

@@ -30,6 +30,7 @@ from vdc_mm_control.resources import default_urdf
 #: The parameters that change the control law (a live change rebuilds the controller).
 GAIN_PARAMS = ('controller_type', 'gain_set', 'bandwidth', 'lambda', 'body_gain',
                'platform_gain', 'actuator_gain', 'adaptation_rate', 'actuator_adaptation_rate',
+               'adaptation_dead_zone', 'wheel_adaptation_dead_zone', 'arm_adaptation_dead_zone',
                'pd_kp', 'pd_kd', 'pd_gravity_compensation', 'pd_friction_compensation',
                'ct_kp', 'ct_kd', 'effort_limits')
 
@@ -49,12 +50,17 @@ def check_gain_lengths(values: dict, n: int) -> Optional[Tuple[str, str]]:
     for name, allowed in (('lambda', (0, n)), ('body_gain', (0, 1, 6)),
                           ('platform_gain', (0, 1, 6)), ('actuator_gain', (0, 1, n)),
                           ('adaptation_rate', (0, 1, 13)),
-                          ('actuator_adaptation_rate', (0, 1, 4)), ('pd_kp', (0, 1, n)),
+                          ('actuator_adaptation_rate', (0, 1, 4)),
+                          ('adaptation_dead_zone', (0, 2)), ('pd_kp', (0, 1, n)),
                           ('pd_kd', (0, 1, n)), ('ct_kp', (0, 1, n)), ('ct_kd', (0, 1, n)),
                           ('effort_limits', (0, n))):
         if len(values[name]) not in allowed:
             return name, (f'must have {" or ".join(map(str, allowed))} values '
                           f'(joints: {n}), got {len(values[name])}')
+    zone = values['adaptation_dead_zone']
+    if len(zone) == 2 and (zone[0] > 0) != (zone[1] > 0):
+        return 'adaptation_dead_zone', (f'[linear m/s, angular rad/s] must be both > 0 or both 0 '
+                                        f'(none), got {list(zone)}')
     if values['gain_set'] == 'seed' and not values['lambda'] and n != 5:
         return 'gain_set', f"'seed' gains are for 2 wheels + 3 arm joints, this robot has {n}"
     return None
@@ -156,6 +162,9 @@ def controller_config(values: dict, model: RobotModel) -> ControllerConfig:
         actuator_adaptation_rate=values['actuator_adaptation_rate'],
         adaptation_enabled=values['adaptation_enabled'], bandwidth=values['bandwidth'],
         friction_eps=values['friction_eps'],
+        adaptation_dead_zone=values['adaptation_dead_zone'],
+        wheel_adaptation_dead_zone=values['wheel_adaptation_dead_zone'],
+        arm_adaptation_dead_zone=values['arm_adaptation_dead_zone'],
         parameter_bounds=values['parameter_bounds'], max_payload=values['max_payload'],
         pd_kp=values['pd_kp'], pd_kd=values['pd_kd'],
         pd_gravity_compensation=values['pd_gravity_compensation'],

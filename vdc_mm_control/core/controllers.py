@@ -33,6 +33,9 @@ class ControllerConfig:
     payload can make (see :class:`vdc_mm_control.core.adaptation.PayloadSet`).
     ``bandwidth`` (None: the gain set's) is beta of the model-scaled VDC gains,
     ``friction_eps`` (None: the gain set's) the width of VDC's smoothed Coulomb column [rad/s].
+    ``adaptation_dead_zone`` ([] or [linear m/s, angular rad/s]) and ``wheel_adaptation_dead_zone``
+    / ``arm_adaptation_dead_zone`` (None: the gain set's) are VDC's dead zones of the bodies' and
+    the actuators' adaptation (VdcGains body_dead_zone, wheel_dead_zone, arm_dead_zone).
     """
 
     controller_type: str = 'vdc'
@@ -46,6 +49,9 @@ class ControllerConfig:
     adaptation_enabled: bool = True
     bandwidth: Optional[float] = None
     friction_eps: Optional[float] = None
+    adaptation_dead_zone: Sequence[float] = ()
+    wheel_adaptation_dead_zone: Optional[float] = None
+    arm_adaptation_dead_zone: Optional[float] = None
     parameter_bounds: float = 0.5
     max_payload: float = 0.0
     pd_kp: Sequence[float] = ()
@@ -72,6 +78,12 @@ class ControllerConfig:
             changes['bandwidth'] = float(self.bandwidth)
         if self.friction_eps is not None:
             changes['friction_eps'] = float(self.friction_eps)
+        if list(self.adaptation_dead_zone):
+            changes['body_dead_zone'] = tuple(float(v) for v in self.adaptation_dead_zone)
+        for name, attr in (('wheel_adaptation_dead_zone', 'wheel_dead_zone'),
+                           ('arm_adaptation_dead_zone', 'arm_dead_zone')):
+            if getattr(self, name) is not None:
+                changes[attr] = float(getattr(self, name))
         return replace(base, **changes)
 
 

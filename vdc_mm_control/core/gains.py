@@ -46,6 +46,13 @@ class VdcGains:
         37-55 N m/rad, a 9-11 Hz mode that the robot's loop latencies make unstable at rest
         (docs/vdc_core.md, "Sampled-data stability"); 0.3 rad/s keeps it stable.
     bandwidth: beta [1/s] of the scaled defaults.
+    body_dead_zone: (delta_v [m/s], delta_w [rad/s]) of the bodies' adaptation, both > 0 or both
+        0 (none): a body's update is scaled by max(0, 1 - 1 / |(e / delta_v, u / delta_w)|), e/u
+        the linear/angular part of its V_r - V, so it is zero while the velocity error is inside
+        the ellipsoid the sensor noise fills (a continuous dead zone, docs/vdc_core.md,
+        "Adaptation dead zone").
+    wheel_dead_zone, arm_dead_zone: delta [rad/s or m/s] of the actuators' adaptation: an
+        actuator's update is scaled by max(0, 1 - delta / |qd_r - qd|); 0 = none.
     """
 
     lam: Gain = None
@@ -58,6 +65,9 @@ class VdcGains:
     bandwidth: float = 10.0
     wheel_lambda: float = 4.0
     arm_lambda: float = 15.0
+    body_dead_zone: Sequence[float] = (0.0, 0.0)
+    wheel_dead_zone: float = 0.0
+    arm_dead_zone: float = 0.0
 
     def resolve(self, model) -> 'ResolvedGains':
         """Expand to per-joint/per-body arrays for a RobotModel, checking lengths and signs."""
@@ -106,7 +116,19 @@ class VdcGains:
                                 f'{"> 0" if strict else ">= 0"}, got {arr.tolist()}')
         if not (math.isfinite(self.friction_eps) and self.friction_eps > 0):
             raise GainError(f'friction_eps must be > 0, got {self.friction_eps}')
-        return ResolvedGains(lam, body, plat, ka, rho, rho_a, float(self.friction_eps), beta)
+        body_dz = np.asarray(self.body_dead_zone, dtype=float)
+        if (body_dz.shape != (2,) or not np.all(np.isfinite(body_dz)) or np.any(body_dz < 0)
+                or (body_dz[0] > 0) != (body_dz[1] > 0)):
+            raise GainError('body_dead_zone: expected [linear m/s, angular rad/s], both > 0 or '
+                            f'both 0 (none), got {body_dz.tolist()}')
+        for name in ('wheel_dead_zone', 'arm_dead_zone'):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0):
+                raise GainError(f'{name} must be finite and >= 0, got {value}')
+        act_dz = np.array([float(self.wheel_dead_zone)] * n_wheels
+                          + [float(self.arm_dead_zone)] * (n - n_wheels))
+        return ResolvedGains(lam, body, plat, ka, rho, rho_a, float(self.friction_eps), beta,
+                             body_dz, act_dz)
 
 
 @dataclass
@@ -121,6 +143,8 @@ class ResolvedGains:
     actuator_adaptation_rate: np.ndarray
     friction_eps: float
     bandwidth: float
+    body_dead_zone: np.ndarray
+    actuator_dead_zone: np.ndarray
 
 
 def _per_joint(name: str, value, n: int) -> np.ndarray:

@@ -15,6 +15,10 @@ written out plainly, one per line, are in vdc_reference.py; test/test_vdc_refere
 this module against it to 1e-12. A generated per-model kernel was tried and retired: it saved
 ~25 us per step on the default robot and nothing on long chains (docs/vdc_core.md, "Hot path").
 
+Dead zone (optional, VdcGains body_dead_zone / wheel_dead_zone / arm_dead_zone): each
+subsystem's s is scaled by a continuous dead zone of its own velocity error, so that sensor noise
+alone does not move the estimates (docs/vdc_core.md, "Adaptation dead zone").
+
 Saturation: the core returns the UNSATURATED torque; the node clips it to the effort limits. To
 avoid adaptation wind-up the controller takes `effort_limits`: in a step whose torque exceeds a
 limit, the adaptation is frozen (estimates unchanged; `last_step_saturated` is set). The box
@@ -126,6 +130,21 @@ def _wrench(t, o, vx, vy, vz, rx, ry, rz, ax, ay, az, lx, ly, lz, gx, gy, gz,
     return fx, fy, fz, nx, ny, nz
 
 
+def _dead_zone(sl: list, wv: float, ww: float, ex, ey, ez, ux, uy, uz) -> None:
+    """
+    Scale a body's s (the last 13 entries of sl) by max(0, 1 - 1 / r), in place.
+
+    r^2 = |e|^2 / delta_v^2 + |u|^2 / delta_w^2 (wv = 1 / delta_v^2 [s^2/m^2], ww = 1 / delta_w^2
+    [s^2/rad^2]), e/u the linear/angular part of the body's V_r - V: no update while the
+    velocity error is inside that ellipsoid, the full update far outside it (docs/vdc_core.md,
+    "Adaptation dead zone").
+    """
+    r2 = wv * (ex * ex + ey * ey + ez * ez) + ww * (ux * ux + uy * uy + uz * uz)
+    f = 1.0 - 1.0 / math.sqrt(r2) if r2 > 1.0 else 0.0
+    for i in range(len(sl) - 13, len(sl)):
+        sl[i] *= f
+
+
 class VdcController:
     """
     Adaptive VDC for a RobotModel (joint order: wheels right, left, then arm chain).
@@ -228,6 +247,9 @@ class VdcController:
             self._bodies.append(consts)
         self._lam = g.lam.tolist()
         self._eps = g.friction_eps
+        dv, dw = g.body_dead_zone.tolist()
+        self._bdz = (1.0 / (dv * dv), 1.0 / (dw * dw)) if dv > 0.0 else None
+        self._adz = g.actuator_dead_zone.tolist()
         self._kp = tuple(g.platform_gain.tolist())
         self._jw = tuple(m.jw.ravel().tolist()) if m.is_mobile else None
 
@@ -354,6 +376,9 @@ class VdcController:
         """
         Return (tau, s, record) for given required joint rates (no adaptation; for analysis).
 
+        s is the update's direction, the gains' dead zones applied (the next update moves the
+        estimates by dt rho s, the actuators' rates normalised).
+
         record: per body (root 'root' first if mobile, then joint order) the 6-D V, V_r, dV_r,
         g, F*_r and F_r in the body frame.
         """
@@ -429,6 +454,8 @@ class VdcController:
         acc = [None] * n
         bodies = self._bodies
         wrench = _wrench
+        bdz = self._bdz
+        adz = self._adz
         mobile = self._jw is not None
         if mobile:
             (j00, j01, j10, j11, j20, j21, j30, j31, j40, j41, j50, j51) = self._jw
@@ -445,6 +472,9 @@ class VdcController:
             fp = _wrench(th, 0, root[0], root[1], root[2], root[3], root[4], root[5],
                          root[12], root[13], root[14], root[15], root[16], root[17],
                          gx, gy, gz, root[6], root[7], root[8], root[9], root[10], root[11], sl)
+            if bdz is not None and sl is not None:
+                _dead_zone(sl, bdz[0], bdz[1], root[6], root[7], root[8], root[9], root[10],
+                           root[11])
             kp = self._kp
             facc = [fp[0] + kp[0] * root[6], fp[1] + kp[1] * root[7], fp[2] + kp[2] * root[8],
                     fp[3] + kp[3] * root[9], fp[4] + kp[4] * root[10], fp[5] + kp[5] * root[11]]
@@ -551,6 +581,8 @@ class VdcController:
             geo[k] = (R00, R01, R02, R10, R11, R12, R20, R21, R22, tx, ty, tz)
             f = wrench(th, o, cvx, cvy, cvz, crx, cry, crz, cax, cay, caz, clx, cly, clz,
                        cgx, cgy, cgz, cex, cey, cez, cux, cuy, cuz, sl)
+            if bdz is not None and sl is not None:
+                _dead_zone(sl, bdz[0], bdz[1], cex, cey, cez, cux, cuy, cuz)
             acc[k] = [f[0] + kb[0] * cex, f[1] + kb[1] * cey, f[2] + kb[2] * cez,
                       f[3] + kb[3] * cux, f[4] + kb[4] * cuy, f[5] + kb[5] * cuz]
             if rec is not None:
@@ -574,7 +606,10 @@ class VdcController:
             sg = _tanh(qrk / eps)
             tau[k] = tj + jm * qa + fv * qrk + fc * sg + f0 + ka * dq
             if sa is not None:
-                sa.append((k, qa * dq, qrk * dq, sg * dq, dq))
+                dz = adz[k]
+                # the update's error: dq - delta sgn(dq), 0 inside the dead zone
+                ds = dq if dz <= 0.0 else (dq - dz if dq > dz else (dq + dz if dq < -dz else 0.0))
+                sa.append((k, qa * ds, qrk * ds, sg * ds, ds))
             (R00, R01, R02, R10, R11, R12, R20, R21, R22, tx, ty, tz) = geo[k]
             Fx = R00 * fx + R01 * fy + R02 * fz
             Fy = R10 * fx + R11 * fy + R12 * fz

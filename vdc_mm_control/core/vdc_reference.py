@@ -103,6 +103,19 @@ def required_net_force(motion: BodyMotion, theta: np.ndarray,
     return f_star, s
 
 
+def body_dead_zone_factor(error: np.ndarray, dead_zone: np.ndarray) -> float:
+    """Return max(0, 1 - 1 / |(e / delta_v, u / delta_w)|) of V_r - V = (e, u); 1 if no zone."""
+    if dead_zone[0] <= 0.0:
+        return 1.0
+    r = np.linalg.norm(np.concatenate([error[:3] / dead_zone[0], error[3:] / dead_zone[1]]))
+    return max(0.0, 1.0 - 1.0 / r) if r > 0.0 else 0.0
+
+
+def soft_threshold(x: float, delta: float) -> float:
+    """Return sgn(x) max(0, |x| - delta): the actuator's error of its dead-zone update."""
+    return float(np.sign(x) * max(0.0, abs(x) - delta))
+
+
 class VdcReference:
     """
     The VDC controller of docs/vdc_math.md written out plainly; same API as `VdcController`.
@@ -176,6 +189,7 @@ class VdcReference:
         for row, motion in enumerate(rows):
             gain = gains.platform_gain if (mobile and row == 0) else gains.body_gain[row - off]
             fs, s = required_net_force(motion, self.body_theta(row), gain)   # §4.1, §5.1
+            s = s * body_dead_zone_factor(motion.Vr - motion.V, gains.body_dead_zone)
             f_star.append(fs)
             s_bodies.append(s)
         # ---------------- backward recursion, tips to root (section 4.2)
@@ -196,7 +210,7 @@ class VdcReference:
             y_a = actuator_regressor(qdd_r[k], qd_r[k], gains.friction_eps)     # §4.4
             tau_a = y_a @ self.actuator_theta(k) + gains.actuator_gain[k] * dq  # §4.4
             tau[k] = tau_a + joint.z6 @ f_r[k + off]                            # §4.3
-            s_actuators.append(y_a * dq)                                        # §4.4: s_a
+            s_actuators.append(y_a * soft_threshold(dq, gains.actuator_dead_zone[k]))  # s_a
         if mobile:
             tau[:2] += m.jw.T @ f_root                                          # §4.3, §6.4
         s = np.concatenate(s_bodies + s_actuators)
