@@ -144,3 +144,27 @@ def test_the_package_parameters_reach_the_controller():
                                                 'wheel_adaptation_dead_zone': 0.0})
     g = build_loop(none).loop.controller.gains.resolve(MODEL)
     assert g.body_dead_zone.tolist() == [0.0, 0.0] and not np.any(g.actuator_dead_zone)
+
+
+def test_the_share_inside_the_zones_is_counted_per_adapting_step_and_reset_when_taken():
+    """/diagnostics' figure: inside at rest, outside on large errors, none when saturated."""
+    q = np.array([0.1, -0.2, 0.3, 0.4, -0.5])
+    qd = np.array([1.0, 0.5, -0.3, 0.2, 0.1])
+    vdc = VdcController(MODEL, gains=VdcGains(**ZONES))
+    assert vdc.has_dead_zone and vdc.take_dead_zone_share() is None
+    for _ in range(3):
+        vdc.update(q, qd, q, qd, np.zeros(5), 0.015)             # no error at all
+    assert vdc.take_dead_zone_share() == 1.0
+    assert vdc.take_dead_zone_share() is None                   # taken: reset
+    far = (q, qd, q + 0.5, qd + 5.0, np.zeros(5), 0.015)        # every error outside
+    vdc.update(*far)
+    assert vdc.take_dead_zone_share() == 0.0
+    vdc.update(q, qd, q, qd, np.zeros(5), 0.015)
+    vdc.update(*far)
+    assert vdc.take_dead_zone_share() == 0.5
+    tight = VdcController(MODEL, gains=VdcGains(**ZONES), effort_limits=[1e-6] * 5)
+    tight.update(q, qd, q, qd, np.zeros(5), 0.015)              # saturated: no update
+    assert tight.last_step_saturated and tight.take_dead_zone_share() is None
+    plain = VdcController(MODEL)
+    plain.update(q, qd, q, qd, np.zeros(5), 0.015)
+    assert not plain.has_dead_zone and plain.take_dead_zone_share() is None

@@ -103,12 +103,13 @@ class Harness:
         assert self.arm, f'no arm command after {k} fresh states'
 
     def diag_value(self, key):
-        for msg in reversed(self.diag):
-            for st in msg.status:
-                for kv in st.values:
-                    if kv.key == key:
-                        return kv.value
-        return None
+        values = self.diag_values(key)
+        return values[-1] if values else None
+
+    def diag_values(self, key):
+        """Return every value published under ``key``, oldest first."""
+        return [kv.value for msg in self.diag for st in msg.status for kv in st.values
+                if kv.key == key]
 
 
 def test_on_state_control_safety_and_bad_input(ros_node):
@@ -185,6 +186,15 @@ def test_on_state_control_safety_and_bad_input(ros_node):
         assert res.results[0].successful
         tau = h.step(0.10, q=Q0 + np.array([0, 0, 0, 2.5, -2.5]))
         assert np.all(np.abs(tau) <= 0.1 + 1e-12)
+
+        # At rest on a hold trajectory every adapted subsystem's error is 0, inside its dead
+        # zone: each diagnostics period with an update says so (the others: no update).
+        zone = 'adaptation dead zone'
+        assert ros_node.spin_until(
+            lambda: '100 % of the updates inside' in h.diag_values(zone), timeout=5.0), (
+            h.diag_values(zone), proc.output)
+        assert set(h.diag_values(zone)) <= {'100 % of the updates inside', 'no update'}, \
+            h.diag_values(zone)
 
         # Both counts from the diagnostics published after the last rejection (the first
         # message with the states' count may predate the trajectory's rejection).

@@ -130,9 +130,9 @@ def _wrench(t, o, vx, vy, vz, rx, ry, rz, ax, ay, az, lx, ly, lz, gx, gy, gz,
     return fx, fy, fz, nx, ny, nz
 
 
-def _dead_zone(sl: list, wv: float, ww: float, ex, ey, ez, ux, uy, uz) -> None:
+def _dead_zone(sl: list, wv: float, ww: float, ex, ey, ez, ux, uy, uz) -> bool:
     """
-    Scale a body's s (the last 13 entries of sl) by max(0, 1 - 1 / r), in place.
+    Scale a body's s (the last 13 entries of sl) by max(0, 1 - 1 / r), in place; True: inside.
 
     r^2 = |e|^2 / delta_v^2 + |u|^2 / delta_w^2 (wv = 1 / delta_v^2 [s^2/m^2], ww = 1 / delta_w^2
     [s^2/rad^2]), e/u the linear/angular part of the body's V_r - V: no update while the
@@ -143,6 +143,7 @@ def _dead_zone(sl: list, wv: float, ww: float, ex, ey, ez, ux, uy, uz) -> None:
     f = 1.0 - 1.0 / math.sqrt(r2) if r2 > 1.0 else 0.0
     for i in range(len(sl) - 13, len(sl)):
         sl[i] *= f
+    return f == 0.0
 
 
 class VdcController:
@@ -250,6 +251,15 @@ class VdcController:
         dv, dw = g.body_dead_zone.tolist()
         self._bdz = (1.0 / (dv * dv), 1.0 / (dw * dw)) if dv > 0.0 else None
         self._adz = g.actuator_dead_zone.tolist()
+        # the adapted subsystems with a zone (the wheel bodies are not adapted): for the share
+        # of their updates that fell inside it (take_dead_zone_share)
+        self._zone_first = m.n_wheels if m.is_mobile else 0
+        bodies = m.n_joints - self._zone_first + (1 if m.is_mobile else 0)
+        self._zoned = ((bodies if self._bdz is not None else 0)
+                       + sum(1 for d in self._adz if d > 0.0))
+        self._inside_step = 0
+        self._inside = 0
+        self._checked = 0
         self._kp = tuple(g.platform_gain.tolist())
         self._jw = tuple(m.jw.ravel().tolist()) if m.is_mobile else None
 
@@ -262,6 +272,23 @@ class VdcController:
         self.set_gravity(np.asarray(rot_world_root).T @ np.array([0.0, 0.0, 9.81]))
 
     # ------------------------------------------------------------------ parameters
+    @property
+    def has_dead_zone(self) -> bool:
+        """Whether any adapted subsystem has a dead zone (the gains' body/wheel/arm zones)."""
+        return self._zoned > 0
+
+    def take_dead_zone_share(self) -> Optional[float]:
+        """
+        Return the share of the zoned subsystems' updates that fell inside their zone, and reset.
+
+        Counted over the adapting steps since the last call (a saturated or disabled step is
+        none); None if there was none or no subsystem has a zone. For /diagnostics: near 1 at
+        rest or on a slow path, lower when the errors outgrow the sensors' noise.
+        """
+        inside, checked = self._inside, self._checked
+        self._inside = self._checked = 0
+        return inside / checked if checked else None
+
     def reset_adaptation(self) -> None:
         """Return the estimates to the initial (nominal) parameters."""
         self._theta = self._initial.copy()
@@ -369,6 +396,8 @@ class VdcController:
         self.last_step_saturated = sat
         if sl is not None and not sat:
             self._adapt(sl, dt, ql)
+            self._inside += self._inside_step
+            self._checked += self._zoned
         return np.array(tau)
 
     def compute(self, q: Sequence[float], qd: Sequence[float], qd_r: Sequence[float],
@@ -456,6 +485,8 @@ class VdcController:
         wrench = _wrench
         bdz = self._bdz
         adz = self._adz
+        zone_first = self._zone_first
+        inside = 0
         mobile = self._jw is not None
         if mobile:
             (j00, j01, j10, j11, j20, j21, j30, j31, j40, j41, j50, j51) = self._jw
@@ -473,8 +504,8 @@ class VdcController:
                          root[12], root[13], root[14], root[15], root[16], root[17],
                          gx, gy, gz, root[6], root[7], root[8], root[9], root[10], root[11], sl)
             if bdz is not None and sl is not None:
-                _dead_zone(sl, bdz[0], bdz[1], root[6], root[7], root[8], root[9], root[10],
-                           root[11])
+                inside += _dead_zone(sl, bdz[0], bdz[1], root[6], root[7], root[8], root[9],
+                                     root[10], root[11])
             kp = self._kp
             facc = [fp[0] + kp[0] * root[6], fp[1] + kp[1] * root[7], fp[2] + kp[2] * root[8],
                     fp[3] + kp[3] * root[9], fp[4] + kp[4] * root[10], fp[5] + kp[5] * root[11]]
@@ -582,7 +613,9 @@ class VdcController:
             f = wrench(th, o, cvx, cvy, cvz, crx, cry, crz, cax, cay, caz, clx, cly, clz,
                        cgx, cgy, cgz, cex, cey, cez, cux, cuy, cuz, sl)
             if bdz is not None and sl is not None:
-                _dead_zone(sl, bdz[0], bdz[1], cex, cey, cez, cux, cuy, cuz)
+                hit = _dead_zone(sl, bdz[0], bdz[1], cex, cey, cez, cux, cuy, cuz)
+                if k >= zone_first:
+                    inside += hit
             acc[k] = [f[0] + kb[0] * cex, f[1] + kb[1] * cey, f[2] + kb[2] * cez,
                       f[3] + kb[3] * cux, f[4] + kb[4] * cuy, f[5] + kb[5] * cuz]
             if rec is not None:
@@ -608,7 +641,11 @@ class VdcController:
             if sa is not None:
                 dz = adz[k]
                 # the update's error: dq - delta sgn(dq), 0 inside the dead zone
-                ds = dq if dz <= 0.0 else (dq - dz if dq > dz else (dq + dz if dq < -dz else 0.0))
+                if dz <= 0.0:
+                    ds = dq
+                else:
+                    ds = dq - dz if dq > dz else (dq + dz if dq < -dz else 0.0)
+                    inside += ds == 0.0
                 sa.append((k, qa * ds, qrk * ds, sg * ds, ds))
             (R00, R01, R02, R10, R11, R12, R20, R21, R22, tx, ty, tz) = geo[k]
             Fx = R00 * fx + R01 * fy + R02 * fz
@@ -632,6 +669,7 @@ class VdcController:
         if sa is not None:
             for item in reversed(sa):
                 sl.extend(item[1:])
+        self._inside_step = inside
         return tau, sl
 
     @staticmethod

@@ -366,11 +366,18 @@ class VdcControllerNode(Node):
             adaptation = 'frozen (an effort saturated)'
         else:
             adaptation = 'on'
+        ctrl = loop.controller
+        if not getattr(ctrl, 'has_dead_zone', False):
+            zone = 'none'
+        else:
+            share = ctrl.take_dead_zone_share()
+            zone = ('no update' if share is None
+                    else f'{100.0 * share:.0f} % of the updates inside')
         return level, loop.reason, {
             'state': loop.mode.value, 'enabled': loop.enabled, 'emergency stop': loop.estop,
             'holding': loop.mode == Mode.HOLD, 'blend remaining [s]': blend,
-            'adaptation': adaptation, 'wall watchdog': 'tripped' if self._watchdog_zeroed
-            else 'ok'}
+            'adaptation': adaptation, 'adaptation dead zone': zone,
+            'wall watchdog': 'tripped' if self._watchdog_zeroed else 'ok'}
 
     def _diag_world(self):
         loop = self.loop
