@@ -257,7 +257,6 @@ class VdcController:
         bodies = m.n_joints - self._zone_first + (1 if m.is_mobile else 0)
         self._zoned = ((bodies if self._bdz is not None else 0)
                        + sum(1 for d in self._adz if d > 0.0))
-        self._inside_step = 0
         self._inside = 0
         self._checked = 0
         self._kp = tuple(g.platform_gain.tolist())
@@ -351,7 +350,7 @@ class VdcController:
         ql = self._as_list(q, 'q')
         qdl = self._as_list(qd, 'qd')
         qddl = self._as_list(qdd, 'qdd')
-        tau, _ = self._kernel(ql, qdl, qdl, qddl, None, None)
+        tau, _, _ = self._kernel(ql, qdl, qdl, qddl, None, None)
         return np.array(tau)
 
     def static_torque(self, q: Sequence[float]) -> np.ndarray:
@@ -383,7 +382,7 @@ class VdcController:
         qdr = [a + lm * (b - c) for a, lm, b, c in zip(vdes, self._lam, qdes, ql)]
         qddr = [a + lm * (b - c) for a, lm, b, c in zip(acc, self._lam, vdes, qdl)]
         sl = [] if self.adaptation_enabled else None
-        tau, sl = self._kernel(ql, qdl, qdr, qddr, sl, None)
+        tau, sl, inside = self._kernel(ql, qdl, qdr, qddr, sl, None)
         if not math.isfinite(sum(tau)):
             raise ValueError('non-finite torque (check the inputs for NaN/inf)')
         sat = False
@@ -396,7 +395,7 @@ class VdcController:
         self.last_step_saturated = sat
         if sl is not None and not sat:
             self._adapt(sl, dt, ql)
-            self._inside += self._inside_step
+            self._inside += inside
             self._checked += self._zoned
         return np.array(tau)
 
@@ -412,9 +411,9 @@ class VdcController:
         g, F*_r and F_r in the body frame.
         """
         rec = {'V': [], 'Vr': [], 'dVr': [], 'g': [], 'Fstar': [], 'F': []}
-        tau, sl = self._kernel(self._as_list(q, 'q'), self._as_list(qd, 'qd'),
-                               self._as_list(qd_r, 'qd_r'), self._as_list(qdd_r, 'qdd_r'),
-                               [], rec)
+        tau, sl, _ = self._kernel(self._as_list(q, 'q'), self._as_list(qd, 'qd'),
+                                  self._as_list(qd_r, 'qd_r'), self._as_list(qdd_r, 'qdd_r'),
+                                  [], rec)
         return np.array(tau), np.array(sl), {k: np.array(v) for k, v in rec.items()}
 
     # ------------------------------------------------------------------ internals
@@ -472,7 +471,12 @@ class VdcController:
         self._th = th.tolist()
 
     def _kernel(self, q, qd, qdr, qddr, sl, rec):
-        """Forward/backward VDC recursion; return (tau list, s list or None)."""
+        """
+        Forward/backward VDC recursion; return (tau list, s list or None, zoned inside).
+
+        zoned inside: how many adapted subsystems' errors fell inside their dead zone (0
+        without s or without zones).
+        """
         th = self._th
         n = self.n
         gx, gy, gz = self._grav
@@ -669,8 +673,7 @@ class VdcController:
         if sa is not None:
             for item in reversed(sa):
                 sl.extend(item[1:])
-        self._inside_step = inside
-        return tau, sl
+        return tau, sl, inside
 
     @staticmethod
     def _record(rec: dict, st: tuple, fstar: list) -> None:
